@@ -94,10 +94,16 @@ class RecursiveReasoner:
         recognition_dims: a key of :data:`RECOGNITION_DIMS` or an array of dims.
         synthesis: ``"expected"`` (deterministic node durations) or ``"sample"`` (Monte Carlo).
         rng: the generator used by ``"sample"`` synthesis.
+        candidates: how many of the best-scoring primitives a response may fall back on when
+            the best one's plan does not clear the partner's predicted path (1: the paper's
+            plain argmax).
+        clearance: distance (m) a plan must keep from the partner's predicted path, centre to
+            centre, to be taken as clear.
     """
 
     def __init__(self, library, horizon=150, predictor="constant_velocity",
-                 recognition_dims="velocity_partner", synthesis="expected", rng=None):
+                 recognition_dims="velocity_partner", synthesis="expected", rng=None,
+                 candidates=20, clearance=COLLISION_DISTANCE + 0.1):
         if getattr(library, "frame", "reference") != "reference":
             raise ValueError(f"the reference policies need a library built in the 'reference' "
                              f"frame; this one was built in {library.frame!r}")
@@ -110,6 +116,8 @@ class RecursiveReasoner:
         self.self_dims = dims[dims < PARTNER_DIMS.start]
         self.partner_scored = bool(np.any(dims >= PARTNER_DIMS.start))
         self.predictor = make_predictor(predictor, library=library)
+        self.candidates = max(1, int(candidates))
+        self.clearance = float(clearance)
         self.recognitions = 0
 
     # -- recursion -----------------------------------------------------------------------
@@ -127,20 +135,51 @@ class RecursiveReasoner:
 
     def respond(self, walker: View, other: View, level: int) -> Response:
         """What ``walker`` does at ``level`` >= 1 about ``other``."""
-        from .primitives.kernels import recognise, synthesize
+        from .primitives.kernels import forward_loglik, recognise, viterbi
 
         partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1)
         x, mask, n_observed = self.sequence(walker, other, partner_pos, partner_head)
         # = argmax of forward_loglik and viterbi of it, without the forward of every primitive
         found = recognise(self.library, x, mask=mask, start="uniform")
         self.recognitions += 1
-        best, states = found.primitive, found.states
-        # synthesize's first output is already the node of the next frame.
-        _, outputs = synthesize(self.library, best, int(states[n_observed - 1]),
-                                self.horizon, rng=self.rng, mode=self.synthesis)
-        return Response(plan=outputs[:, 0:3].copy(), primitive=best,
-                        loglik=found.loglik, partner_path=partner_pos,
+        best, loglik = found.primitive, found.loglik
+        plan = self._plan(best, int(found.states[n_observed - 1]))
+        gap = self._gap(walker.window, plan, partner_pos)
+        if gap < self.clearance and self.candidates > 1:
+            # The recognised response does not clear the partner's predicted path: take the
+            # most likely primitive among the next best whose plan does (or, if none does,
+            # the one that keeps farthest away). The paper's argmax replays a primitive at the
+            # timing of its demonstration, which in a crossing often means braking too late.
+            scores = forward_loglik(self.library, x, mask=mask, start="uniform")
+            for m in np.argsort(-scores, kind="stable")[:self.candidates].tolist():
+                if m == best:
+                    continue
+                _, states = viterbi(self.library, m, x, mask=mask, start="uniform")
+                plan_m = self._plan(m, int(states[n_observed - 1]))
+                gap_m = self._gap(walker.window, plan_m, partner_pos)
+                if gap_m > gap:
+                    best, loglik, plan, gap = m, float(scores[m]), plan_m, gap_m
+                if gap >= self.clearance:
+                    break
+        return Response(plan=plan, primitive=best, loglik=loglik, partner_path=partner_pos,
                         partner_primitive=partner_primitive)
+
+    def _plan(self, m: int, state: int) -> np.ndarray:
+        """Trunk commands (H, 3) primitive ``m`` generates from node ``state`` on."""
+        from .primitives.kernels import synthesize
+
+        # synthesize's first output is already the node of the next frame.
+        _, outputs = synthesize(self.library, m, state, self.horizon, rng=self.rng,
+                                mode=self.synthesis)
+        return outputs[:, 0:3].copy()
+
+    @staticmethod
+    def _gap(window: Window, plan: np.ndarray, partner_path: np.ndarray) -> float:
+        """Smallest predicted distance (m) between a walker following ``plan`` and its partner
+        on ``partner_path``."""
+        own, _ = integrate_plan(window.positions[-1], window.headings[-1], plan)
+        n = min(len(own), len(partner_path))
+        return float(np.min(np.hypot(*(own[:n] - partner_path[:n]).T))) if n else np.inf
 
     def sequence(self, walker: View, other: View, partner_pos, partner_head):
         """The (T, 26) sequence of eq. 2 and its observation mask, and the observed length."""
@@ -211,13 +250,24 @@ class RecursiveLevelPolicy(BasePolicy):
         synthesis: ``"expected"`` or ``"sample"``.
         safety_distance: predicted paths closer than this (m) count as a collision in target
             selection.
+        reconsider_time: a committed response is reconsidered when its own predicted path
+            still meets the target's within this time, s (0: never).
+        candidates: best-scoring primitives a response may fall back on when the recognised
+            one's plan does not clear the target's predicted path (1: the paper's argmax).
+        clearance: centre-to-centre distance (m) a plan must keep from the target's predicted
+            path to count as clear.
+
+    A committed response is also reconsidered when the level to act at changes (an estimating
+    walker that sees its target respond), so that the paper's "A yields, B sees it and keeps
+    straight" can happen inside one encounter.
     """
 
     def __init__(self, level: int = 1, library=None, window: int = 100, horizon: int = 150,
                  decision_period: int = 10, predictor: str = "constant_velocity",
                  commitment: float = 1.5, recognition_dims="velocity_partner",
                  variance_floor=None, synthesis: str = "expected",
-                 safety_distance: float = COLLISION_DISTANCE):
+                 safety_distance: float = COLLISION_DISTANCE, reconsider_time: float = 0.5,
+                 candidates: int = 20, clearance: float = COLLISION_DISTANCE + 0.1):
         super().__init__()
         if isinstance(level, bool) or int(level) != level or not 0 <= level <= 4:
             raise ValueError(f"level must be an integer in 0..4, got {level!r}")
@@ -234,8 +284,9 @@ class RecursiveLevelPolicy(BasePolicy):
         self.decision_period = int(decision_period)
         self.commitment = float(commitment)
         self.safety_distance = float(safety_distance)
+        self.reconsider_time = float(reconsider_time)
         self._options = dict(predictor=predictor, recognition_dims=recognition_dims,
-                             synthesis=synthesis)
+                             synthesis=synthesis, candidates=candidates, clearance=clearance)
         self._library = library
         self._variance_floor = variance_floor
         self.reasoner: RecursiveReasoner | None = None
@@ -295,11 +346,39 @@ class RecursiveLevelPolicy(BasePolicy):
             anchor = track.positions[track.count - 1].copy()
         return View(track.window(self.window), anchor, np.asarray(track.goal, float))
 
+    def intended_path(self, info) -> np.ndarray:
+        """Own positions (H, 2) over the horizon if no new decision is taken: the rest of the
+        current plan, then straight at the goal at the preferred speed.
+
+        The paper extrapolates the current velocity, which is the same thing for a walker
+        walking straight; in the middle of a maneuver it is not, and a walker slowed down to
+        pass behind would see no collision ahead just before its plan ends and it walks on
+        into the partner it is waiting for.
+        """
+        position = np.asarray(info["position"], float)
+        heading = float(info["heading"])
+        k = int(info["step"]) - self.plan_step
+        if self.plan is None or not 0 <= k < len(self.plan):
+            remaining = np.zeros((0, 3))
+        else:
+            remaining = self.plan[k:k + self.horizon]
+        if len(remaining):
+            path, headings = integrate_plan(position, heading, remaining)
+            position = path[-1]
+        else:
+            path = np.zeros((0, 2))
+        rest = self.horizon - len(path)
+        if rest > 0:
+            delta = np.asarray(info["goal"], float) - position
+            norm = float(np.hypot(*delta))
+            direction = delta / norm if norm > 1e-9 else np.zeros(2)
+            path = np.concatenate(
+                [path, straight_line(position, direction * float(info["preferred_speed"]), rest)])
+        return path
+
     def select_target(self, info):
         """The visible walker with the earliest predicted collision (paper 4.2), or None."""
-        me = self.memory.tracks[SELF]
-        own = straight_line(me.positions[me.count - 1], me.velocities[me.count - 1],
-                            self.horizon)
+        own = self.intended_path(info)
         best, best_time, paths = None, np.inf, {}
         for name in info.get("neighbours", {}):
             track = self.memory.tracks[name]
@@ -328,7 +407,9 @@ class RecursiveLevelPolicy(BasePolicy):
             self.explanation = {"level": self.acting_level, "target": None,
                                 "estimated_level": None}
             return
-        if target == self.target and step < self.committed_until:
+        if target == self.target and step < self.committed_until \
+                and not t_hit < self.reconsider_time \
+                and self.level_for(target, info) == self.acting_level:
             # The plan is kept, but what the walker now thinks of its target is still news.
             fields = self._estimate_fields(target)
             if self.explanation is not None and any(
