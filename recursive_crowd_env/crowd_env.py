@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import gymnasium
@@ -16,10 +17,10 @@ from .scenarios import make_scenario
 from .state_vector import (
     NO_PARTNER,
     partner_reference,
-    partner_trunk,
     rotate_to_frame,
-    trunk_velocity,
+    to_frame,
     wrap_angle,
+    wrap_relative_heading,
 )
 from .targets import select_targets_from_pairs
 
@@ -168,6 +169,10 @@ class CrowdParallelEnv(ParallelEnv):
             high = np.concatenate([high, [big, big], np.tile([big, big, big, big, 1.0], k)])
         self._obs_low = low.astype(np.float32)
         self._obs_high = high.astype(np.float32)
+        self._obs_low64 = self._obs_low.astype(float)
+        self._obs_high64 = self._obs_high.astype(float)
+        self._zero_terms_vanish = all(math.copysign(1.0, cfg[k]) > 0
+                                      for k in ("collision_penalty", "personal_space_penalty"))
         self._observation_space = gymnasium.spaces.Box(self._obs_low, self._obs_high,
                                                        dtype=np.float32)
         self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, shape=(8 * n,),
@@ -210,8 +215,14 @@ class CrowdParallelEnv(ParallelEnv):
         self._collisions = np.zeros(n, dtype=int)
         self._goal_reached = np.zeros(n, dtype=bool)
         self._new_collisions: list[list[int]] = [[] for _ in range(n)]
+        # What _select_targets hands out when no walker sees another, made once per episode;
+        # read-only, as everything replaces these arrays instead of writing into them.
+        self._no_targets = (np.full(n, -1), np.full(n, np.inf), np.zeros(n, dtype=bool),
+                            np.zeros(n), np.tile(NO_PARTNER, (n, 1)))
+        for array in self._no_targets:
+            array.flags.writeable = False
         ph = self._physics
-        self._trunk = trunk_velocity(ph.headings, ph.velocities, ph.yaw_rates)
+        self._trunk = self._trunk_velocity()
         self._dist_goal = np.hypot(*(self._goals - ph.positions).T)
         self._select_targets()
         self._joints = joint_angles(self._phase, self._trunk, np.zeros(n), self._neck_yaw())
@@ -224,30 +235,44 @@ class CrowdParallelEnv(ParallelEnv):
         need = max(self.sensing_radius, C.COLLISION_DISTANCE + float(self.config["personal_space"]))
         return need * (1.0 + 1e-9) + 1e-6
 
+    def _trunk_velocity(self) -> np.ndarray:
+        """:func:`state_vector.trunk_velocity` of every walker, from the physics' rotation."""
+        ph = self._physics
+        return np.concatenate([to_frame(ph.velocities, ph.rotation), ph.yaw_rates[:, None]],
+                              axis=1)
+
     def _select_targets(self) -> None:
         ph = self._physics
         i, j, dist = ph.pairs
-        visible = dist < self.sensing_radius
-        if visible.any():
-            i, j, dist = i[visible], j[visible], dist[visible]
-            # Both directions of every pair in range, sorted by walker then neighbour: what
-            # the targets, the extended observation and the infos' neighbours all read.
-            src = np.concatenate([i, j])
-            order = np.argsort(src * len(self.possible_agents) + np.concatenate([j, i]))
-            src = src[order]
-            dst = np.concatenate([j, i])[order]
-            self._directed = (src, dst, np.concatenate([dist, dist])[order])
-        else:
-            self._directed = (i[:0], j[:0], dist[:0])
+        if i.size:
+            visible = dist < self.sensing_radius
+            if not visible.all():
+                i, j, dist = i[visible], j[visible], dist[visible]
+        if not i.size:
+            self._directed = (i, j, dist)
+            (self._targets, self._target_times, self._has_target, self._neck,
+             self._target_trunk) = self._no_targets
+            return
+        # Both directions of every pair in range, sorted by walker then neighbour: what
+        # the targets, the extended observation and the infos' neighbours all read.
+        src, dst = np.concatenate([i, j]), np.concatenate([j, i])
+        order = np.lexsort((dst, src))
+        self._directed = (src[order], dst[order], np.concatenate([dist, dist])[order])
         self._targets, self._target_times = select_targets_from_pairs(
             len(self.possible_agents), *self._directed, ph.positions, ph.velocities,
             C.COLLISION_DISTANCE, self.config["target_horizon"])
-        # Each walker's target in its trunk frame (itself when it has none), which the neck
-        # turns to and the trunk-frame observation holds.
+        # Each walker's target in its trunk frame (:data:`NO_PARTNER` when it has none), which
+        # the trunk-frame observation holds, and its bearing, which the neck turns to (0 when
+        # none): state_vector.partner_trunk and neck_yaw_towards, for the walkers with one.
         self._has_target = self._targets >= 0
-        j = np.where(self._has_target, self._targets, self._arange)
-        self._target_trunk = partner_trunk(ph.positions, ph.headings, ph.positions[j],
-                                           ph.headings[j])
+        w = np.flatnonzero(self._has_target)
+        t = self._targets[w]
+        offset = to_frame(ph.positions[t] - ph.positions[w], ph.rotation[w])
+        self._neck = np.zeros(len(self.possible_agents))
+        self._neck[w] = np.arctan2(offset[:, 1], offset[:, 0])
+        self._target_trunk = self._no_targets[4].copy()
+        self._target_trunk[w, :2] = offset
+        self._target_trunk[w, 2] = wrap_relative_heading(ph.headings[t] - ph.headings[w])
 
     def _sparse(self) -> bool:
         """Whether the extended observation is built from the sensing pairs (linear time) rather
@@ -257,18 +282,19 @@ class CrowdParallelEnv(ParallelEnv):
                                     and len(self.possible_agents) >= GRID_MIN_AGENTS)
 
     def _neck_yaw(self) -> np.ndarray:
-        offset = self._target_trunk
-        return np.where(self._has_target, np.arctan2(offset[:, 1], offset[:, 0]), 0.0)
+        return self._neck
 
-    def _partner_dims(self, idx: np.ndarray) -> np.ndarray:
-        ph = self._physics
-        has = self._has_target[idx]
+    def _partner_dims(self, idx: np.ndarray | None) -> np.ndarray:
+        """The partner dims of the walkers ``idx`` (None: all of them)."""
         if self.config["partner_frame"] == "trunk":
-            p = self._target_trunk[idx]
-        else:
-            j = np.where(has, self._targets[idx], idx)
-            p = partner_reference(self._starts[idx], self._goals[idx], ph.positions[idx],
-                                  ph.positions[j], ph.headings[j])
+            return self._target_trunk if idx is None else self._target_trunk[idx]
+        ph = self._physics
+        if idx is None:
+            idx = self._arange
+        has = self._has_target[idx]
+        j = np.where(has, self._targets[idx], idx)
+        p = partner_reference(self._starts[idx], self._goals[idx], ph.positions[idx],
+                              ph.positions[j], ph.headings[j])
         return np.where(has[:, None], p, NO_PARTNER)
 
     def _observations(self) -> dict[str, np.ndarray]:
@@ -276,14 +302,15 @@ class CrowdParallelEnv(ParallelEnv):
             return {}
         idx = self._physics.live
         if idx.size == len(self.possible_agents):
-            parts = [self._trunk, self._joints, self._partner_dims(idx)]
+            parts = [self._trunk, self._joints, self._partner_dims(None)]
         else:
             parts = [self._trunk[idx], self._joints[idx], self._partner_dims(idx)]
         if self.config["observation"] == "extended":
             parts.extend(self._extended(idx))
-        obs = np.clip(np.concatenate(parts, axis=1), self._obs_low, self._obs_high)
-        obs = obs.astype(np.float32)
-        return dict(zip(self.agents, obs, strict=True))
+        # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.
+        obs = np.minimum(np.maximum(np.concatenate(parts, axis=1), self._obs_low64),
+                         self._obs_high64)
+        return dict(zip(self.agents, obs.astype(np.float32), strict=True))
 
     def _extended(self, idx: np.ndarray) -> list[np.ndarray]:
         ph = self._physics
@@ -345,10 +372,12 @@ class CrowdParallelEnv(ParallelEnv):
         src, dst, _ = self._directed
         neighbours: list[dict[str, dict[str, Any]]]
         if src.size:
-            partner = partner_trunk(ph.positions[dst], ph.headings[dst], ph.positions[src],
-                                    ph.headings[src])
+            # The state vector of the neighbour with the walker as its partner:
+            # state_vector.partner_trunk of src seen from dst.
+            offset = to_frame(ph.positions[src] - ph.positions[dst], ph.rotation[dst])
+            rel = wrap_relative_heading(ph.headings[src] - ph.headings[dst])
             rows = block[dst]
-            vectors = np.concatenate([rows[:, 4:27], partner], axis=1)
+            vectors = np.concatenate([rows[:, 4:27], offset, rel[:, None]], axis=1)
             pos, vel, trunk, joints, start, goal = (list(rows[:, lo:hi])
                                                     for _, lo, hi in self._BLOCK)
             entries = [
@@ -414,6 +443,8 @@ class CrowdParallelEnv(ParallelEnv):
             except (KeyError, TypeError, ValueError):
                 arr = None
             if arr is not None and arr.shape == (len(self.agents), 3) and np.isfinite(arr).all():
+                if arr.shape[0] == commands.shape[0]:
+                    return arr
                 commands[self._physics.live] = arr
                 return commands
         # Something is wrong (or there is no live agent): find the first problem, one by one.
@@ -457,9 +488,10 @@ class CrowdParallelEnv(ParallelEnv):
             self._collisions[i] += 1
             self._collisions[j] += 1
 
-        self._trunk = trunk_velocity(ph.headings, ph.velocities, ph.yaw_rates)
-        self._dist_goal = np.where(ph.alive, np.hypot(*(self._goals - ph.positions).T),
-                                   self._dist_goal)
+        self._trunk = self._trunk_velocity()
+        dist_goal = np.hypot(*(self._goals - ph.positions).T)
+        self._dist_goal = dist_goal if len(ph.live) == n else np.where(ph.alive, dist_goal,
+                                                                         self._dist_goal)
         self._select_targets()
         lateral_accel = (self._trunk[:, 1] - prev_lateral) / self.dt
         self._phase, self._joints = gait_step(self._phase, self._trunk, lateral_accel,
@@ -467,31 +499,42 @@ class CrowdParallelEnv(ParallelEnv):
 
         live = ph.live
         sel = slice(None) if live.size == n else live
-        pi, pj, dist = ph.pairs
-        # min over neighbours of (distance - contact) < space iff some pair is: rounding is
-        # monotonic, so the pair list answers it without the nearest-neighbour matrix.
-        close = (dist - C.COLLISION_DISTANCE) < cfg["personal_space"]
-        crowded = np.zeros(n, dtype=bool)
-        crowded[pi[close]] = True
-        crowded[pj[close]] = True
-        hits = np.zeros(n, dtype=int)
-        if contacts:
-            hits = np.bincount(np.array(contacts).ravel(), minlength=n)
-        hits = hits[sel]
         dist_goal = self._dist_goal[sel]
         reached = dist_goal <= self.goal_radius
-        reward = (cfg["progress_reward"] * (prev_dist[sel] - dist_goal)
-                  - cfg["collision_penalty"] * hits
-                  - cfg["personal_space_penalty"] * self.dt * crowded[sel]
-                  + cfg["arrival_reward"] * reached)
+        reward = cfg["progress_reward"] * (prev_dist[sel] - dist_goal)
+        # A penalty term that is all zeros is left out, as subtracting +0.0 changes no float
+        # (its weight, checked in __init__, is not -0.0).
+        if contacts or not self._zero_terms_vanish:
+            hits = np.zeros(n, dtype=int)
+            if contacts:
+                hits = np.bincount(np.array(contacts).ravel(), minlength=n)
+            hits = hits[sel]
+            reward = reward - cfg["collision_penalty"] * hits
+        else:
+            hits = None
+        pi, pj, dist = ph.pairs
+        if pi.size or not self._zero_terms_vanish:
+            # min over neighbours of (distance - contact) < space iff some pair is: rounding
+            # is monotonic, so the pair list answers it without the nearest-neighbour matrix.
+            close = (dist - C.COLLISION_DISTANCE) < cfg["personal_space"]
+            crowded = np.zeros(n, dtype=bool)
+            crowded[pi[close]] = True
+            crowded[pj[close]] = True
+            reward = reward - cfg["personal_space_penalty"] * self.dt * crowded[sel]
+        reward = reward + cfg["arrival_reward"] * reached
         truncate = self.num_steps >= self.max_cycles
-        done = reached | (hits > 0) if cfg["terminate_on_collision"] else reached
-        self._goal_reached[live[reached]] = True
+        done = reached | (hits > 0) if cfg["terminate_on_collision"] and hits is not None \
+            else reached
         agents = self.agents
         done = done.tolist()
+        if any(done):
+            self._goal_reached[live[reached]] = True
         rewards = dict(zip(agents, reward.tolist(), strict=True))
         terminations = dict(zip(agents, done, strict=True))
-        truncations = {a: truncate and not d for a, d in zip(agents, done, strict=True)}
+        if truncate:
+            truncations = {a: not d for a, d in zip(agents, done, strict=True)}
+        else:
+            truncations = dict.fromkeys(agents, False)
         observations = self._observations()
         infos = self._infos()
         if truncate or any(done):

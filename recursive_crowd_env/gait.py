@@ -102,34 +102,75 @@ def gait_step(phase, trunk_velocity, lateral_accel, neck_yaw, dt):
     v = np.asarray(trunk_velocity, dtype=float).reshape(-1, 3)
     speed = np.hypot(v[:, 0], v[:, 1])
     new_phase = np.mod(phase + 2.0 * np.pi * stride_frequency(speed) * dt, 2.0 * np.pi)
-    return new_phase, joint_angles(new_phase, v, lateral_accel, neck_yaw)
+    return new_phase, _joint_angles(new_phase.reshape(-1), v, speed, lateral_accel, neck_yaw)
 
 
 def joint_angles(phase, trunk_velocity, lateral_accel, neck_yaw):
     """The 20 joint angles (N, 20), rad, of walkers at gait ``phase`` moving as given."""
     v = np.asarray(trunk_velocity, dtype=float).reshape(-1, 3)
     phase = np.asarray(phase, dtype=float).reshape(-1)
-    speed = np.hypot(v[:, 0], v[:, 1])
+    return _joint_angles(phase, v, np.hypot(v[:, 0], v[:, 1]), lateral_accel, neck_yaw)
+
+
+# The joints, in JOINT_NAMES order, each of the form
+#     base + (gain * a) * (offset + slope * f(phase + shift)),   f = cos, sin or 1,
+# with the left leg at ``L = phase`` and the right one at ``R = L + pi`` (the arms swing against
+# the legs). The table is written so that every element goes through the products and sums of
+# its joint's own formula (a factor 1 or a term -0.0 changes no float), which lets all of them
+# be one array expression. In degrees:
+#   trunk_rotation     -4 a cos L          pelvis_rotation      4 a cos L
+#   hip flexion        a (10 + 20 cos)     hip abduction        4 a sin
+#   knee flexion       30 a (1 - cos(. - 1.2))   ankle          a (-2.5 + 12.5 sin(. + 0.4))
+#   shoulder flexion   15 a cos            elbow flexion        20 + 12.5 a (1 - cos)
+#   trunk forward lean, neck pitch, shoulder abduction: 3 a
+# (hips, knees and ankles at their own leg's phase, shoulders and elbows at the other leg's).
+# The lateral lean and the neck, which are clipped, are set apart.
+_LEGS = np.array([-0.0, np.pi] * 4)                           # L, R, L, R, ...
+_SHIFT = np.array([-0.0, -0.0, -1.2, -1.2, -0.0, -0.0, 0.4, 0.4])
+_N_COS = 4                           # cos of the first four angles, sin of the others, then 1
+_ONE = 8
+_Z = -0.0
+_TABLE = np.array([
+    # base      gain      offset    slope     f
+    [_Z,        1.0,      _Z,       1.0,      _ONE],   # trunk_lean_lateral (set apart)
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # trunk_lean_forward
+    [_Z,        -_D(4.0), _Z,       1.0,      0],      # trunk_rotation          cos L
+    [_Z,        _D(4.0),  _Z,       1.0,      0],      # pelvis_rotation         cos L
+    [_Z,        1.0,      _Z,       1.0,      _ONE],   # neck_yaw (set apart)
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # neck_pitch
+    [_Z,        1.0,      _D(10.0), _D(20.0), 0],      # left_hip_flexion        cos L
+    [_Z,        _D(4.0),  _Z,       1.0,      4],      # left_hip_abduction      sin L
+    [_Z,        _D(30.0), 1.0,      -1.0,     2],      # left_knee_flexion       cos(L - 1.2)
+    [_Z,        1.0,      _D(-2.5), _D(12.5), 6],      # left_ankle_dorsiflexion sin(L + 0.4)
+    [_Z,        1.0,      _D(10.0), _D(20.0), 1],      # right_hip_flexion       cos R
+    [_Z,        _D(4.0),  _Z,       1.0,      5],      # right_hip_abduction     sin R
+    [_Z,        _D(30.0), 1.0,      -1.0,     3],      # right_knee_flexion      cos(R - 1.2)
+    [_Z,        1.0,      _D(-2.5), _D(12.5), 7],      # right_ankle_dorsiflexion sin(R + 0.4)
+    [_Z,        _D(15.0), _Z,       1.0,      1],      # left_shoulder_flexion   cos R
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # left_shoulder_abduction
+    [_D(20.0),  _D(12.5), 1.0,      -1.0,     1],      # left_elbow_flexion      cos R
+    [_Z,        _D(15.0), _Z,       1.0,      0],      # right_shoulder_flexion  cos L
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # right_shoulder_abduction
+    [_D(20.0),  _D(12.5), 1.0,      -1.0,     0],      # right_elbow_flexion     cos L
+])
+_BASE, _GAIN, _OFFSET, _SLOPE = _TABLE[:, :4].T.copy()
+_F = _TABLE[:, 4].astype(np.intp)
+
+
+def _joint_angles(phase, v, speed, lateral_accel, neck_yaw):
+    """:func:`joint_angles` from flat ``phase`` (N,), ``v`` (N, 3) and ``speed`` (N,).
+
+    One array expression for all joints instead of a few numpy calls per joint: a small crowd's
+    step is mostly the fixed cost of numpy calls."""
     a = np.minimum(speed / REFERENCE_SPEED, _MAX_AMPLITUDE)
     lateral = np.asarray(lateral_accel, dtype=float).reshape(-1) + v[:, 0] * v[:, 2]
-    left, right = phase, phase + np.pi
-
-    q = np.empty((phase.shape[0], N_JOINTS))
-    q[:, 0] = np.clip(np.arctan(lateral / GRAVITY), -_MAX_LEAN, _MAX_LEAN)
-    q[:, 1] = _D(3.0) * a
-    q[:, 2] = -_D(4.0) * a * np.cos(left)
-    q[:, 3] = _D(4.0) * a * np.cos(left)
-    q[:, 4] = np.clip(np.asarray(neck_yaw, dtype=float).reshape(-1), -_MAX_NECK, _MAX_NECK)
-    q[:, 5] = _D(3.0) * a
-    for col, ph in ((6, left), (10, right)):
-        q[:, col] = a * (_D(10.0) + _D(20.0) * np.cos(ph))            # hip  -10..30
-        q[:, col + 1] = _D(4.0) * a * np.sin(ph)                      # abduction +-4
-        q[:, col + 2] = a * _D(30.0) * (1.0 - np.cos(ph - 1.2))       # knee 0..60
-        q[:, col + 3] = a * (_D(-2.5) + _D(12.5) * np.sin(ph + 0.4))  # ankle -15..10
-    for col, ph in ((14, right), (17, left)):                           # arms against legs
-        q[:, col] = _D(15.0) * a * np.cos(ph)                           # shoulder +-15
-        q[:, col + 1] = _D(3.0) * a
-        q[:, col + 2] = _D(20.0) + a * _D(12.5) * (1.0 - np.cos(ph))   # elbow 20..45
+    angle = (phase[:, None] + _LEGS) + _SHIFT
+    f = np.concatenate([np.cos(angle[:, :_N_COS]), np.sin(angle[:, _N_COS:]),
+                        np.ones((phase.shape[0], 1))], axis=1)
+    q = _BASE + (a[:, None] * _GAIN) * (_OFFSET + _SLOPE * f[:, _F])
+    q[:, 0] = np.minimum(np.maximum(np.arctan(lateral / GRAVITY), -_MAX_LEAN), _MAX_LEAN)
+    neck = np.asarray(neck_yaw, dtype=float).reshape(-1)
+    q[:, 4] = np.minimum(np.maximum(neck, -_MAX_NECK), _MAX_NECK)
     return q
 
 

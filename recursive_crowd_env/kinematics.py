@@ -16,33 +16,47 @@ from .constants import ACTION_HIGH, ACTION_LOW, DT, MAX_LINEAR_ACCEL, MAX_YAW_AC
 from .gait import gait_sequence
 from .state_vector import (
     build_state_vector,
+    heading_rotation,
     neck_yaw_towards,
     partner_reference,
     partner_trunk,
-    rotate_to_world,
+    to_world,
     trunk_velocity,
 )
 
+_ACTION_LOW = ACTION_LOW.astype(float)
+_ACTION_HIGH = ACTION_HIGH.astype(float)
+
 
 def command_to_velocity(heading, velocity, yaw_rate, command, dt=DT,
-                        max_linear_accel=MAX_LINEAR_ACCEL, max_yaw_accel=MAX_YAW_ACCEL):
+                        max_linear_accel=MAX_LINEAR_ACCEL, max_yaw_accel=MAX_YAW_ACCEL, *,
+                        rotation=None):
     """New world velocity (N, 2) and yaw rate (N,) after one step towards ``command`` (N, 3).
 
     The command is clipped to the action bounds first; the planar change is limited in norm,
     so a walker turns its velocity and brakes at the same bounded rate in every direction.
+    ``rotation`` (N, 4), the :func:`state_vector.heading_rotation` of ``heading``, may be
+    passed instead of ``heading`` when it is at hand (as the physics has it every step).
     """
-    command = np.clip(np.asarray(command, dtype=float).reshape(-1, 3), ACTION_LOW, ACTION_HIGH)
-    heading = np.asarray(heading, dtype=float).reshape(-1)
+    # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.
+    command = np.minimum(np.maximum(np.asarray(command, dtype=float).reshape(-1, 3),
+                                    _ACTION_LOW), _ACTION_HIGH)
+    if rotation is None:
+        rotation = heading_rotation(np.asarray(heading, dtype=float).reshape(-1))
     velocity = np.asarray(velocity, dtype=float).reshape(-1, 2)
-    desired = rotate_to_world(command[:, :2], heading)
-    change = desired - velocity
+    change = to_world(command[:, :2], rotation) - velocity
     norm = np.hypot(change[:, 0], change[:, 1])
     limit = max_linear_accel * dt
-    scale = np.where(norm > limit, limit / np.maximum(norm, 1e-12), 1.0)
+    if 1e-12 <= limit < np.inf:
+        # The same floats as the general form below, in two numpy calls instead of four:
+        # limit / limit is exactly 1, and fmax ignores a NaN norm as the comparison does.
+        scale = limit / np.fmax(norm, limit)
+    else:
+        scale = np.where(norm > limit, limit / np.maximum(norm, 1e-12), 1.0)
     new_velocity = velocity + change * scale[:, None]
     yaw_limit = max_yaw_accel * dt
-    new_yaw = np.asarray(yaw_rate, float).reshape(-1) + np.clip(
-        command[:, 2] - np.asarray(yaw_rate, float).reshape(-1), -yaw_limit, yaw_limit)
+    yaw_rate = np.asarray(yaw_rate, float).reshape(-1)
+    new_yaw = yaw_rate + np.minimum(np.maximum(command[:, 2] - yaw_rate, -yaw_limit), yaw_limit)
     return new_velocity, new_yaw
 
 

@@ -11,6 +11,7 @@ import pymunk
 
 from .constants import COLLISION_DISTANCE, DT, WALKER_MASS, WALKER_RADIUS
 from .kinematics import command_to_velocity
+from .state_vector import heading_rotation
 
 try:  # pymunk >= 7: one C call moves the state of every body; older versions go body by body.
     from pymunk import batch as _batch
@@ -84,7 +85,8 @@ def _grid_pairs(p: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
 
 def close_pairs(positions: np.ndarray, index: np.ndarray, radius: float,
                 method: str = "auto") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The pairs of walkers in ``index`` (ascending) whose centres are closer than ``radius``.
+    """The pairs of walkers in ``index`` (ascending, no repeats) whose centres are closer than
+    ``radius``.
 
     Returns ``(i, j, distance)``: walker indices with ``i < j``, sorted by ``(i, j)``, and their
     centre distances (m), computed as :meth:`CrowdPhysics.distances` computes them.
@@ -96,7 +98,8 @@ def close_pairs(positions: np.ndarray, index: np.ndarray, radius: float,
     if n < 2:
         empty = np.zeros(0, dtype=np.intp)
         return empty, empty, np.zeros(0)
-    p = positions[index]
+    every = n == positions.shape[0] and index[-1] == n - 1  # index is 0, 1, ..., n - 1
+    p = positions if every else positions[index]
     if method == "grid" or (method == "auto" and n >= GRID_MIN_AGENTS):
         a, b = _grid_pairs(p, radius)
     elif method in ("all", "auto"):
@@ -105,7 +108,8 @@ def close_pairs(positions: np.ndarray, index: np.ndarray, radius: float,
         raise ValueError(f"unknown method {method!r}; expected 'auto', 'all' or 'grid'")
     dist = _pair_distances(p, a, b)
     close = dist < radius
-    return index[a[close]], index[b[close]], dist[close]
+    a, b, dist = a[close], b[close], dist[close]
+    return (a, b, dist) if every else (index[a], index[b], dist)
 
 
 class CrowdPhysics:
@@ -116,7 +120,8 @@ class CrowdPhysics:
 
     After every :meth:`reset` and :meth:`step`, :attr:`pairs` lists the live walkers closer than
     :attr:`pair_radius` (at least the contact release distance), which the environment raises to
-    what it needs (its sensing radius), so that no caller has to look at all pairs again.
+    what it needs (its sensing radius), so that no caller has to look at all pairs again, and
+    :attr:`rotation` holds the cosines and sines of the headings.
     """
 
     def __init__(self, dt: float = DT, radius: float = WALKER_RADIUS, mass: float = WALKER_MASS):
@@ -172,6 +177,12 @@ class CrowdPhysics:
         self._read(self._live)
         self._find_pairs()
 
+    @property
+    def rotation(self) -> np.ndarray:
+        """(N, 4) ``[cos, sin, -sin, cos]`` of :attr:`headings`
+        (:func:`state_vector.heading_rotation`), for ``to_frame`` and ``to_world``."""
+        return self._rotation
+
     def __getstate__(self):
         # The batch buffers are C memory; they are rebuilt on first use after unpickling.
         state = self.__dict__.copy()
@@ -221,11 +232,18 @@ class CrowdPhysics:
             index = np.array([where.get(k, -1) for k in ids.tolist()], dtype=np.intp)
             ours = np.flatnonzero(index >= 0)
             index = index[ours]
+            # Until a walker leaves, the records are those of all bodies in order (and the
+            # walls'): then slices replace the gathers.
+            if index.size == len(self.bodies) and np.array_equal(index, np.arange(index.size)) \
+                    and index.size and ours[-1] - ours[0] == index.size - 1:
+                ours = slice(int(ours[0]), int(ours[-1]) + 1)
+                index = slice(None)
             set_buf = _batch.Buffer()
             set_buf.set_float_buf(records)
             self._native = {
-                "ids": ids, "ours": ours, "index": index,
-                "rows": np.searchsorted(self._live, index),
+                "ids": ids.tobytes(), "ours": ours, "index": index,
+                "rows": slice(None) if isinstance(index, slice) else
+                np.searchsorted(self._live, index),
                 "get": get, "get_buf": _batch.Buffer(), "stride": glay.float_stride,
                 "pos": glay[fields.POSITION][0], "angle": glay[fields.ANGLE][0],
                 "vel": glay[fields.VELOCITY][0], "yaw": glay[fields.ANGULAR_VELOCITY][0],
@@ -236,14 +254,14 @@ class CrowdPhysics:
 
     def _read(self, live: np.ndarray) -> None:
         if not live.size:
+            self._rotation = heading_rotation(self.headings)
             return
         if self.use_batch:
             nat = self._native_order()
             buf = nat["get_buf"]
             buf.clear()
             _batch.get_space_bodies(self.space, nat["get"], buf)
-            ids = np.frombuffer(buf.int_buf(), dtype=np.uintp)
-            if not np.array_equal(ids, nat["ids"]):
+            if buf.int_buf()[:] != nat["ids"]:
                 # Someone else added or removed bodies: map the records afresh.
                 self._native = None
                 nat = self._native_order()
@@ -254,12 +272,13 @@ class CrowdPhysics:
             self.velocities[index] = rec[:, nat["vel"]:nat["vel"] + 2]
             self.headings[index] = rec[:, nat["angle"]]
             self.yaw_rates[index] = rec[:, nat["yaw"]]
-            return
-        bodies = [self.bodies[i] for i in live.tolist()]
-        self.positions[live] = [tuple(b.position) for b in bodies]
-        self.velocities[live] = [tuple(b.velocity) for b in bodies]
-        self.headings[live] = [b.angle for b in bodies]
-        self.yaw_rates[live] = [b.angular_velocity for b in bodies]
+        else:
+            bodies = [self.bodies[i] for i in live.tolist()]
+            self.positions[live] = [tuple(b.position) for b in bodies]
+            self.velocities[live] = [tuple(b.velocity) for b in bodies]
+            self.headings[live] = [b.angle for b in bodies]
+            self.yaw_rates[live] = [b.angular_velocity for b in bodies]
+        self._rotation = heading_rotation(self.headings)
 
     def _write(self, live: np.ndarray, velocity: np.ndarray, yaw_rate: np.ndarray) -> None:
         if self.use_batch:
@@ -297,9 +316,14 @@ class CrowdPhysics:
         Returns the pairs (i, j), i < j, whose discs came into contact during this step.
         """
         live = self._live
-        if live.size:
-            new_v, new_w = command_to_velocity(self.headings[live], self.velocities[live],
-                                               self.yaw_rates[live], commands[live], self.dt)
+        if live.size == len(self.bodies):
+            new_v, new_w = command_to_velocity(None, self.velocities, self.yaw_rates,
+                                               commands, self.dt, rotation=self._rotation)
+            self._write(live, new_v, new_w)
+        elif live.size:
+            new_v, new_w = command_to_velocity(None, self.velocities[live], self.yaw_rates[live],
+                                               commands[live], self.dt,
+                                               rotation=self._rotation[live])
             self._write(live, new_v, new_w)
         self.space.step(self.dt)
         self._read(live)

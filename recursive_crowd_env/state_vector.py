@@ -58,6 +58,26 @@ def rotate_to_world(vector, heading):
                      s * vector[..., 0] + c * vector[..., 1]], axis=-1)
 
 
+def heading_rotation(heading):
+    """(N, 4) ``[cos, sin, -sin, cos]`` of headings (N,) rad, for :func:`to_frame` and
+    :func:`to_world`: a crowd's cosines and sines, taken once per step and shared."""
+    c, s = np.cos(heading), np.sin(heading)
+    return np.array([c, s, -s, c]).T
+
+
+def to_frame(vector, rotation):
+    """:func:`rotate_to_frame` of (N, 2) vectors with :func:`heading_rotation` rows (N, 4).
+
+    ``x [cos, -sin] + y [sin, cos]`` is, element by element, the products and sums of
+    :func:`rotate_to_frame`, so the results are the same to the bit."""
+    return vector[:, :1] * rotation[:, ::2] + vector[:, 1:2] * rotation[:, 1::2]
+
+
+def to_world(vector, rotation):
+    """:func:`rotate_to_world` of (N, 2) vectors with :func:`heading_rotation` rows (N, 4)."""
+    return vector[:, :1] * rotation[:, :2] + vector[:, 1:2] * rotation[:, 2:]
+
+
 def trunk_velocity(heading, velocity, yaw_rate):
     """(..., 3) forward, lateral (m/s) and yaw rate (rad/s) from world velocity (..., 2)."""
     planar = rotate_to_frame(velocity, heading)

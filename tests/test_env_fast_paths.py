@@ -8,6 +8,8 @@
   whose numpy and pymunk give the same floats as the one they were computed on.
 - The grid neighbour search equals the all-pairs one, the pair-list target selection equals
   the matrix one, the batch pymunk path equals the per-body one.
+- The gait model and the velocity update, rewritten as a few whole-array expressions, equal
+  their first column-by-column forms (kept below) to the bit, on hostile inputs too.
 """
 
 import copy
@@ -23,11 +25,11 @@ import pytest
 
 import recursive_crowd_env
 from recursive_crowd_env import constants as C
+from recursive_crowd_env import gait as gait_mod
+from recursive_crowd_env import kinematics as kinematics_mod
 from recursive_crowd_env import physics as physics_mod
 from recursive_crowd_env import targets as targets_mod
 from recursive_crowd_env.crowd_env import CrowdParallelEnv
-from recursive_crowd_env.gait import gait_step, joint_angles
-from recursive_crowd_env.kinematics import command_to_velocity
 from recursive_crowd_env.physics import (
     COLLISION_SLOP,
     CONTACT_RELEASE_MARGIN,
@@ -37,15 +39,75 @@ from recursive_crowd_env.physics import (
 )
 from recursive_crowd_env.state_vector import (
     NO_PARTNER,
+    heading_rotation,
     partner_reference,
     partner_trunk,
     rotate_to_frame,
+    rotate_to_world,
     trunk_velocity,
     wrap_angle,
 )
 from recursive_crowd_env.targets import select_targets, select_targets_from_pairs
 
 # -- the reference implementation ------------------------------------------------------------
+
+_D = np.deg2rad
+
+
+def joint_angles(phase, trunk_velocity, lateral_accel, neck_yaw):
+    """``gait.joint_angles`` as first written, one column at a time."""
+    v = np.asarray(trunk_velocity, dtype=float).reshape(-1, 3)
+    phase = np.asarray(phase, dtype=float).reshape(-1)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    a = np.minimum(speed / gait_mod.REFERENCE_SPEED, 1.25)
+    lateral = np.asarray(lateral_accel, dtype=float).reshape(-1) + v[:, 0] * v[:, 2]
+    left, right = phase, phase + np.pi
+    q = np.empty((phase.shape[0], gait_mod.N_JOINTS))
+    q[:, 0] = np.clip(np.arctan(lateral / gait_mod.GRAVITY), -_D(15.0), _D(15.0))
+    q[:, 1] = _D(3.0) * a
+    q[:, 2] = -_D(4.0) * a * np.cos(left)
+    q[:, 3] = _D(4.0) * a * np.cos(left)
+    q[:, 4] = np.clip(np.asarray(neck_yaw, dtype=float).reshape(-1), -_D(60.0), _D(60.0))
+    q[:, 5] = _D(3.0) * a
+    for col, ph in ((6, left), (10, right)):
+        q[:, col] = a * (_D(10.0) + _D(20.0) * np.cos(ph))
+        q[:, col + 1] = _D(4.0) * a * np.sin(ph)
+        q[:, col + 2] = a * _D(30.0) * (1.0 - np.cos(ph - 1.2))
+        q[:, col + 3] = a * (_D(-2.5) + _D(12.5) * np.sin(ph + 0.4))
+    for col, ph in ((14, right), (17, left)):
+        q[:, col] = _D(15.0) * a * np.cos(ph)
+        q[:, col + 1] = _D(3.0) * a
+        q[:, col + 2] = _D(20.0) + a * _D(12.5) * (1.0 - np.cos(ph))
+    return q
+
+
+def gait_step(phase, trunk_velocity, lateral_accel, neck_yaw, dt):
+    """``gait.gait_step`` as first written."""
+    phase = np.asarray(phase, dtype=float)
+    v = np.asarray(trunk_velocity, dtype=float).reshape(-1, 3)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    new_phase = np.mod(phase + 2.0 * np.pi * gait_mod.stride_frequency(speed) * dt, 2.0 * np.pi)
+    return new_phase, joint_angles(new_phase, v, lateral_accel, neck_yaw)
+
+
+def command_to_velocity(heading, velocity, yaw_rate, command, dt=C.DT,
+                        max_linear_accel=C.MAX_LINEAR_ACCEL, max_yaw_accel=C.MAX_YAW_ACCEL):
+    """``kinematics.command_to_velocity`` as first written."""
+    command = np.clip(np.asarray(command, dtype=float).reshape(-1, 3), C.ACTION_LOW,
+                      C.ACTION_HIGH)
+    heading = np.asarray(heading, dtype=float).reshape(-1)
+    velocity = np.asarray(velocity, dtype=float).reshape(-1, 2)
+    desired = rotate_to_world(command[:, :2], heading)
+    change = desired - velocity
+    norm = np.hypot(change[:, 0], change[:, 1])
+    limit = max_linear_accel * dt
+    scale = np.where(norm > limit, limit / np.maximum(norm, 1e-12), 1.0)
+    new_velocity = velocity + change * scale[:, None]
+    yaw_limit = max_yaw_accel * dt
+    new_yaw = np.asarray(yaw_rate, float).reshape(-1) + np.clip(
+        command[:, 2] - np.asarray(yaw_rate, float).reshape(-1), -yaw_limit, yaw_limit)
+    return new_velocity, new_yaw
+
 
 
 class ReferencePhysics:
@@ -694,6 +756,78 @@ def test_pickle_and_deepcopy_mid_episode_continue_identically():
         for other in copies:
             assert_identical(other.step(actions), out)
         infos = out[4]
+
+
+def assert_same_floats(got, expect, where, special):
+    """Bit equality; with ``special`` inputs (NaN, infinities) NaN may differ in its sign bit,
+    which depends on the operand order numpy's inner loop happens to use."""
+    if not special:
+        assert_identical(got, expect, where)
+        return
+    for g, e in zip(got, expect, strict=True):
+        assert g.dtype == e.dtype and g.shape == e.shape, where
+        assert np.array_equal(np.isnan(g), np.isnan(e)), where
+        keep = ~np.isnan(e)
+        assert g[keep].tobytes() == e[keep].tobytes(), where
+
+
+def _hostile(rng, n, scale):
+    """Values that catch a changed product, sum or sign of zero: zeros of both signs, tiny
+    and huge numbers, and (where asked) NaN and infinities."""
+    x = rng.normal(0.0, scale, n)
+    pick = rng.random(n)
+    x[pick < 0.1] = 0.0
+    x[(pick >= 0.1) & (pick < 0.2)] = -0.0
+    x[(pick >= 0.2) & (pick < 0.25)] *= 1e-300
+    x[(pick >= 0.25) & (pick < 0.3)] *= 1e30
+    return x
+
+
+@pytest.mark.parametrize("special", [False, True])
+def test_gait_equals_the_column_by_column_model(special):
+    rng = np.random.default_rng(21 + special)
+    for trial in range(400):
+        n = int(rng.integers(1, 30))
+        scale = rng.choice([1e-3, 0.3, 1.5, 40.0])
+        phase = np.abs(_hostile(rng, n, 5.0)) if trial % 2 else _hostile(rng, n, 50.0)
+        v = np.stack([_hostile(rng, n, scale) for _ in range(3)], axis=1)
+        lat, neck = _hostile(rng, n, 10 * scale), _hostile(rng, n, 2.0)
+        if special:
+            for arr in (phase, v.reshape(-1), lat, neck):
+                arr[rng.random(arr.size) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
+        with np.errstate(all="ignore"):
+            expect = (*gait_step(phase, v, lat, neck, C.DT), joint_angles(phase, v, lat, neck))
+            got = (*gait_mod.gait_step(phase, v, lat, neck, C.DT),
+                   gait_mod.joint_angles(phase, v, lat, neck))
+        assert_same_floats(got, expect, f"trial {trial}", special)
+
+
+@pytest.mark.parametrize("special", [False, True])
+def test_velocity_update_equals_the_first_form(special):
+    rng = np.random.default_rng(31 + special)
+    for trial in range(400):
+        n = int(rng.integers(1, 30))
+        heading = _hostile(rng, n, 20.0)
+        v = np.stack([_hostile(rng, n, rng.choice([0.01, 1.0, 5.0])) for _ in range(2)], axis=1)
+        w = _hostile(rng, n, 2.0)
+        cmd = np.stack([_hostile(rng, n, 2.0) for _ in range(3)], axis=1)
+        if trial % 4 == 0:
+            cmd = cmd.astype(np.float32)
+        lin = [C.MAX_LINEAR_ACCEL, 0.0, 1e-11, 5e-10, np.inf][trial % 5]
+        if special:
+            for arr in (heading, v.reshape(-1), w):
+                arr[rng.random(arr.size) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
+        with np.errstate(all="ignore"):
+            expect = command_to_velocity(heading, v, w, cmd, C.DT, lin)
+            got = kinematics_mod.command_to_velocity(heading, v, w, cmd, C.DT, lin)
+            rotated = kinematics_mod.command_to_velocity(None, v, w, cmd, C.DT, lin,
+                                                         rotation=heading_rotation(heading))
+        assert_same_floats(got, expect, f"trial {trial}", special)
+        assert_same_floats(rotated, expect, f"trial {trial} (rotation given)", special)
+    # The scalar form integrate_commands uses.
+    for _ in range(200):
+        args = rng.normal(0, 3), rng.normal(0, 1, 2), rng.normal(), rng.normal(0, 2, 3)
+        assert_identical(kinematics_mod.command_to_velocity(*args), command_to_velocity(*args))
 
 
 def test_perf_benchmark_smoke():
