@@ -527,8 +527,11 @@ def _ray(jobs: Sequence[Job], workers: int | None, address: str | None) -> Itera
     else:
         env_vars = {**threads, "PYTHONPATH": os.pathsep.join(
             p for p in (root, os.environ.get("PYTHONPATH")) if p)}
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                 logging_level="WARNING",
+        # "local": a new local Ray, as --address's help promises. With address=None, Ray joins
+        # the cluster RAY_ADDRESS names or the last one `ray start` left on the machine, and
+        # then refuses num_cpus (ValueError: a traceback instead of a run).
+        ray.init(address="local", num_cpus=workers, include_dashboard=False,
+                 log_to_driver=False, logging_level="WARNING",
                  runtime_env={"env_vars": env_vars})
     remote = ray.remote(num_cpus=1, max_retries=1)(play_episode)
     limit = 2 * max(1, int(ray.cluster_resources().get("CPU", 1)))

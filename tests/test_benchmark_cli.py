@@ -18,9 +18,10 @@ ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--max-cycles", "300", "--no-progress"]
 
 
-def bench(*args, check=True, timeout=300):
+def bench(*args, check=True, timeout=300, env=None):
     result = subprocess.run([sys.executable, "-m", "benchmarks", *map(str, args)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=timeout)
+                            capture_output=True, text=True, timeout=timeout,
+                            env=None if env is None else {**os.environ, **env})
     if check:
         assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
     return result
@@ -169,6 +170,103 @@ def _summary_bytes(out: Path) -> bytes:
     return (out / "summary.json").read_bytes()
 
 
+def _records(out: Path) -> dict[int, str]:
+    """Each saved episode of a run (metrics, who yielded, the compact record: positions,
+    collisions, decisions, predicted paths) as canonical JSON text, by index: equal text is
+    equal bits. Only the wall-clock fields are left out (``wall_s``; ``latency_ms`` is kept
+    as its sample sizes)."""
+    out_lines = {}
+    for line in lines(out / "episodes.jsonl"):
+        line.pop("wall_s")
+        line["metrics"]["latency_ms"] = {k: len(v) for k, v in
+                                         line["metrics"]["latency_ms"].items()}
+        out_lines[line["index"]] = json.dumps(line, sort_keys=True, separators=(",", ":"))
+    return out_lines
+
+
+def _children() -> dict[int, list[int]]:
+    """Every process's children, from /proc."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])  # the name in (...) may hold spaces
+        children.setdefault(ppid, []).append(int(entry))
+    return children
+
+
+def _descendants(pid: int, children: dict[int, list[int]] | None = None) -> list[int]:
+    """The processes below ``pid`` (children, grandchildren, ...)."""
+    children = _children() if children is None else children
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+def _ray_workers(pid: int) -> list[int]:
+    """This run's Ray workers that are playing an episode: Ray titles a busy worker
+    ``ray::<function>`` (``ray::IDLE`` when idle)."""
+    return [p for p in _descendants(pid) if _cmdline(p).startswith("ray::play_episode")]
+
+
+def _process_workers(pid: int) -> list[int]:
+    """This run's episode workers of the process backend: the children of its forkserver (or,
+    with spawn, its spawned children), not the forkserver or the resource tracker."""
+    children = _children()
+    direct = children.get(pid, [])
+    servers = [p for p in direct if "forkserver" in _cmdline(p)]
+    workers = [c for f in servers for c in children.get(f, [])]
+    return workers + [p for p in direct if "spawn_main" in _cmdline(p)]
+
+
+def _sigkill_workers_mid_run(out: Path, backend: list[str], find, every: bool):
+    """Start RUN; once an episode is saved, SIGKILL one worker that ``find(parent pid)``
+    names (``every``: each one it names until the run ends). (exit code, stderr, killed)."""
+    process = subprocess.Popen([sys.executable, "-m", "benchmarks", *map(str, RUN), *backend,
+                                "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    killed: list[int] = []
+    try:
+        path = out / "episodes.jsonl"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and process.poll() is None:
+            if killed and not every:
+                break
+            if path.exists() and path.read_text().count("\n") >= 1:
+                for pid in find(process.pid):
+                    if pid in killed:
+                        continue
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                    except ProcessLookupError:
+                        continue
+                    killed.append(pid)
+                    if not every:
+                        break
+            time.sleep(0.01)
+        _, err = process.communicate(timeout=180)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=30)
+    return process.returncode, err, killed
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return ""
+    return raw.replace(b"\0", b" ").decode(errors="replace").strip()
+
+
 RUN = ["run", "--scenario", "head_on", "--scenario-arg", "speed_range=[0.8,1.3]",
        "--policies", "social_force,orca", "--episodes", 4, "--seed", 11, "--no-plots", *FAST]
 
@@ -184,13 +282,19 @@ def test_the_summary_does_not_depend_on_the_worker_count(tmp_path, reference_run
     out = tmp_path / "two"
     bench(*RUN, "--workers", 2, "--out", out)
     assert _summary_bytes(out) == _summary_bytes(reference_run)
+    assert _records(out) == _records(reference_run)
 
 
 def test_the_summary_does_not_depend_on_the_ray_backend(tmp_path, reference_run):
     pytest.importorskip("ray")
     out = tmp_path / "ray"
-    bench(*RUN, "--backend", "ray", "--workers", 2, "--out", out)
+    # Without --address the run starts its own local Ray: a RAY_ADDRESS (or a cluster left by
+    # `ray start`) is not joined (it used to be, and ray.init then refused num_cpus).
+    bench(*RUN, "--backend", "ray", "--workers", 2, "--out", out,
+          env={"RAY_ADDRESS": "127.0.0.1:9"})
     assert _summary_bytes(out) == _summary_bytes(reference_run)
+    # every episode's saved record, not only the summary, is the one played in the main process
+    assert _records(out) == _records(reference_run)
     assert json.loads((out / "timing.json").read_text())["backend"] == "ray"
 
 
@@ -204,6 +308,7 @@ def test_resume_after_a_truncated_episodes_file(tmp_path, reference_run):
     r = bench("run", "--resume", out, "--workers", 1, "--no-plots", "--no-progress")
     assert f"results: {out}" in r.stdout
     assert _summary_bytes(out) == _summary_bytes(reference_run)
+    assert _records(out) == _records(reference_run)
     eps = lines(out / "episodes.jsonl")
     assert sorted(e["index"] for e in eps) == [0, 1, 2, 3]
     assert eps[0] == json.loads(text[0])  # the finished episode was kept, not replayed
@@ -231,6 +336,58 @@ def test_resume_after_sigkill_mid_run(tmp_path, reference_run):
     assert not (out / "summary.json").exists()
     bench("run", "--resume", out, "--workers", 2, "--no-plots", "--no-progress")
     assert _summary_bytes(out) == _summary_bytes(reference_run)
+    assert _records(out) == _records(reference_run)
+
+
+def test_resume_after_sigkill_of_a_process_worker(tmp_path, reference_run):
+    """A worker process SIGKILLed from outside mid-run: its episode is reported lost (exit 1,
+    resume advice), the others are saved, and ``--resume`` ends with the uninterrupted run's
+    summary.json and per-episode records."""
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("finding the workers needs /proc")
+    out = tmp_path / "worker-killed"
+    code, err, killed = _sigkill_workers_mid_run(out, ["--workers", "2"], _process_workers,
+                                                 every=False)
+    if not killed:
+        pytest.skip("the run finished before a worker could be killed")
+    if code == 0:
+        pytest.skip("the killed worker had no episode left to play")
+    assert code == 1, err[-4000:]
+    assert "the worker died" in err and f"--resume {out}" in err, err[-4000:]
+    assert json.loads((out / "summary.json").read_text())["missing"]
+    bench("run", "--resume", out, "--workers", 2, "--no-plots", "--no-progress")
+    assert _summary_bytes(out) == _summary_bytes(reference_run)
+    assert _records(out) == _records(reference_run)
+
+
+@pytest.mark.parametrize("kills", ["one", "every"])
+def test_resume_after_sigkill_of_a_ray_worker(tmp_path, reference_run, kills):
+    """Ray workers SIGKILLed while they play episodes, once at least one episode is saved.
+
+    ``one``: the first busy worker; Ray retries its task (max_retries=1) and the run ends
+    normally (or, if Ray gives up, the episode is reported lost). ``every``: every busy worker
+    from then on, retries included, so the unsaved episodes are lost: exit 1 with the resume
+    advice. Either way ``--resume`` (on Ray again) ends with the uninterrupted run's
+    summary.json and per-episode records.
+    """
+    pytest.importorskip("ray")
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("finding the Ray workers needs /proc")
+    out = tmp_path / "ray-killed"
+    code, err, killed = _sigkill_workers_mid_run(
+        out, ["--backend", "ray", "--workers", "2"], _ray_workers, every=kills == "every")
+    if not killed:
+        pytest.skip("the run finished before a busy Ray worker could be killed")
+    assert code in ((0, 1) if kills == "one" else (1,)), err[-4000:]
+    if code == 1:  # an episode's every attempt was killed: it is lost
+        assert "the Ray task failed" in err and f"--resume {out}" in err, err[-4000:]
+        assert json.loads((out / "summary.json").read_text())["missing"]
+    else:  # Ray replayed the killed task: the same episode
+        assert _summary_bytes(out) == _summary_bytes(reference_run)
+    bench("run", "--resume", out, "--backend", "ray", "--workers", 2, "--no-plots",
+          "--no-progress")
+    assert _summary_bytes(out) == _summary_bytes(reference_run)
+    assert _records(out) == _records(reference_run)  # every episode once, none garbled
 
 
 def test_ctrl_c_keeps_finished_episodes_and_says_how_to_resume(tmp_path, reference_run):
@@ -253,6 +410,7 @@ def test_ctrl_c_keeps_finished_episodes_and_says_how_to_resume(tmp_path, referen
     assert f"--resume {out}" in err
     bench("run", "--resume", out, "--no-plots", "--no-progress")
     assert _summary_bytes(out) == _summary_bytes(reference_run)
+    assert _records(out) == _records(reference_run)
 
 
 def test_a_policy_that_raises_is_reported_and_the_run_goes_on(tmp_path):

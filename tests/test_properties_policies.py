@@ -5,7 +5,8 @@
   that the environment accepts, and publishes a JSON-serialisable explanation (or None).
 - ``forward_loglik``, ``viterbi_all`` and ``viterbi`` stay finite on windows far from every
   primitive, with random masks and lengths, on the shipped library and on a one-primitive
-  library (``library.subset([0])``).
+  library (``library.subset([0])``); ``viterbi_all`` and ``viterbi`` also where the emissions
+  overflow (|x| up to 1.8e308: scores LOG_ZERO, valid state paths), on both kernel backends.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from hypothesis import strategies as st
 
 from policies.primitives import kernels as K
 from policies.primitives import load_default_library
+from policies.primitives.library import LOG_ZERO
 from policies.registry import make_policy
 from recursive_crowd_env import parallel_env
 
@@ -117,16 +119,97 @@ def test_hmm_kernels_stay_finite_far_from_every_primitive(libraries, which, n_fr
     assert np.all(np.diff(states) >= 0), "left-to-right: states never go back"
 
 
-@pytest.mark.xfail(strict=True, reason="kernels: forward_loglik clamps to -1e300 but "
-                   "viterbi_all and viterbi return non-finite scores once (x - mean)^2 "
-                   "overflows (|x| >~ 1e155), although forward_loglik's docstring (which "
-                   "viterbi_all refers to) promises finite results for any finite input")
+HUGE = [1e150, 1e160, 1e200, 1.7e308, -1.7e308]
+BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
+    not K._load_numba(), reason="numba is not installed"))]
+
+
+@pytest.fixture
+def backend(request):
+    saved = K._requested
+    K.set_backend(request.param)
+    yield request.param
+    K._requested = saved
+
+
+def _valid_path(states, n_frames, n_states):
+    assert states.shape == (n_frames,)
+    assert ((states >= 0) & (states < n_states)).all(), states
+    assert np.all(np.diff(states) >= 0), "left-to-right: states never go back"
+
+
+@pytest.mark.parametrize("backend", BACKENDS, indirect=True)
 @pytest.mark.parametrize("which", ["default", "one"])
-def test_hmm_viterbi_finite_for_huge_finite_windows(libraries, which):
+def test_hmm_viterbi_finite_for_huge_finite_windows(libraries, which, backend):
+    """Windows so far from every primitive that ``(x - mean)^2`` overflows (|x| > ~1.3e154:
+    emissions -inf, or NaN near 1.8e308), or whose scores fall below LOG_ZERO (1e150): the
+    Viterbi scores are LOG_ZERO, as forward_loglik's are, and the state paths stay valid (they
+    used to step to state -1 through the LOG_ZERO padding in front of state 0)."""
     lib = libraries[which]
-    x = np.full((20, lib.n_dims), 1e160)
+    rng = np.random.default_rng(7)
+    windows = [np.full((n, lib.n_dims), value) for value in HUGE for n in (1, 2, 20)]
+    # one absurd frame in the middle of a window drawn from a primitive
+    states = np.sort(rng.integers(0, lib.n_states, 40))
+    x = lib.means[0, states] + rng.normal(size=(40, lib.n_dims)) * np.sqrt(
+        lib.variances[0, states])
+    x[20] = 1e160
+    windows.append(x)
+    for x in windows:
+        n = x.shape[0]
+        for start in ("uniform", "first"):
+            with np.errstate(all="ignore"):
+                v, last = K.viterbi_all(lib, x, start=start)
+                if n > 1:  # forward_loglik of one such frame: see the xfail below
+                    assert np.isfinite(K.forward_loglik(lib, x, start=start)).all()
+                paths = [K.viterbi(lib, m, x, start=start) for m in (0, lib.n_primitives - 1)]
+            assert np.isfinite(v).all(), (x[0, 0], n, start, v)
+            assert (v == LOG_ZERO).all(), (x[0, 0], n, start, v)
+            assert ((last >= 0) & (last < lib.n_states)).all()
+            for logprob, path in paths:
+                assert logprob == LOG_ZERO, (x[0, 0], n, start, logprob)
+                _valid_path(path, n, lib.n_states)
+
+
+@pytest.mark.parametrize("backend", BACKENDS, indirect=True)
+def test_hmm_viterbi_unchanged_on_real_windows(libraries, backend):
+    """The floor touches nothing on windows drawn from the primitives: the Viterbi scores are
+    far above LOG_ZERO and equal the max over states of the raw max-plus recursion."""
+    lib = libraries["default"]
+    rng = np.random.default_rng(3)
+    for m in (0, 57, lib.n_primitives - 1):
+        states = np.sort(rng.integers(0, lib.n_states, 100))
+        x = lib.means[m, states] + rng.normal(size=(100, lib.n_dims)) * np.sqrt(
+            lib.variances[m, states])
+        v, last = K.viterbi_all(lib, x)
+        blocks = [K.emissions(lib, x)._aug]
+        raw = K._viterbi_delta(blocks, lib.log_advance_rel, -np.log(lib.n_states)) - lib.log_stay
+        np.testing.assert_array_equal(v, raw.max(axis=0))
+        assert (v > -1e12).all()
+        logprob, path = K.viterbi(lib, m, x)
+        assert logprob == pytest.approx(v[m], rel=1e-12) and path[-1] == last[m]
+        _valid_path(path, 100, lib.n_states)
+
+
+@pytest.mark.xfail(strict=True, reason="kernels: forward_loglik of a single frame whose "
+                   "emissions overflow (|x| >~ 1.3e154) is NaN (with no recursion step the "
+                   "LOG_ZERO padding never takes over), and recognise then returns a NaN "
+                   "log-likelihood or fails (argmax of an empty candidate set); on the numpy "
+                   "backend recognise's log-space forward (<= 16 candidates) is NaN on such "
+                   "windows of any length")
+@pytest.mark.parametrize("backend, which, n_frames, value", [
+    ("numpy", "default", 1, 1e160),
+    ("numpy", "default", 1, 1.7e308),
+    pytest.param("numba", "default", 1, 1e160, marks=pytest.mark.skipif(
+        not K._load_numba(), reason="numba is not installed")),
+    pytest.param("numba", "default", 1, 1.7e308, marks=pytest.mark.skipif(
+        not K._load_numba(), reason="numba is not installed")),
+    ("numpy", "one", 20, 1e160),
+], indirect=["backend"])
+def test_hmm_forward_and_recognise_finite_for_huge_windows(libraries, backend, which,
+                                                           n_frames, value):
+    lib = libraries[which]
+    x = np.full((n_frames, lib.n_dims), value)
     with np.errstate(all="ignore"):
-        assert np.isfinite(K.forward_loglik(lib, x)).all()
-        v, _ = K.viterbi_all(lib, x)
-        logprob, _ = K.viterbi(lib, 0, x)
-    assert np.isfinite(v).all() and np.isfinite(logprob)
+        f = K.forward_loglik(lib, x)
+        found = K.recognise(lib, x)
+    assert np.isfinite(f).all() and np.isfinite(found.loglik)

@@ -270,8 +270,9 @@ def _nb_viterbi_run(aug, k0, v, tmp, log_adv):  # pragma: no cover (numba)
 
 def _nb_viterbi_path(e, delta, log_stay, log_adv, states):  # pragma: no cover (numba)
     """Viterbi of one primitive: e (T, S) emissions, delta (S,) its first frame (changed in
-    place), log_adv (S,) with LOG_ZERO in row 0; fills states (T,) and returns the
-    log-probability. The steps and ties of kernels.viterbi."""
+    place), log_adv (S,) with -inf in row 0 (state 0 is never entered by advancing); fills
+    states (T,) and returns the log-probability (not yet floored at LOG_ZERO). The steps and
+    ties of kernels.viterbi."""
     n, s = e.shape
     advanced = np.zeros((n, s), np.bool_)
     for t in range(1, n):
@@ -627,6 +628,13 @@ def viterbi_all(library: PrimitiveLibrary, X, mask=None, start: str = "uniform")
 
     Returns ``(logprobs (M,), last_states (M,) int)``: the log-probability of the best state
     path and its state at the last frame. ``X`` as in :func:`forward_loglik`.
+
+    Finite for any finite input: a log-probability below ``LOG_ZERO`` (-1e300, the kernels'
+    log 0) is reported as ``LOG_ZERO``, and so is one whose emissions overflowed to -inf or
+    NaN (the ``x^2`` feature overflows for |x| above about 1.3e154). :func:`forward_loglik`
+    gives ``LOG_ZERO`` there too once the window has a few frames (its LOG_ZERO-padded
+    reference takes over). The floor is applied to the results only, never inside the
+    recursion, so it changes nothing where the scores stay above -1e300 (every real input).
     """
     blocks = _blocks(library, X, mask)
     log_start, _ = _start(library, start)
@@ -634,7 +642,13 @@ def viterbi_all(library: PrimitiveLibrary, X, mask=None, start: str = "uniform")
         raise ValueError("viterbi_all needs at least one frame")
     delta = _viterbi_delta(blocks, library.log_advance_rel, log_start) - library.log_stay
     last = delta.argmax(axis=0)
-    return delta[last, np.arange(library.n_primitives)], last
+    # fmax: -inf and NaN (emissions that overflowed) become LOG_ZERO as well
+    return np.fmax(delta[last, np.arange(library.n_primitives)], LOG_ZERO), last
+
+
+def _floor(logprob: float) -> float:
+    """A Viterbi log-probability floored at LOG_ZERO (-inf and NaN become LOG_ZERO)."""
+    return logprob if logprob >= LOG_ZERO else LOG_ZERO
 
 
 def _viterbi_delta(blocks, log_adv, log_start) -> np.ndarray:
@@ -850,7 +864,9 @@ def viterbi(library: PrimitiveLibrary, m: int, X, mask=None, start: str = "unifo
 
     Returns ``(logprob, states (T,) int)``. Exact ties between staying and advancing go to
     staying, and between final states to the lowest state, as in hmmlearn 0.3.3. ``X`` as in
-    :func:`forward_loglik`.
+    :func:`forward_loglik`. ``logprob`` is floored at ``LOG_ZERO`` as in :func:`viterbi_all`;
+    ``states`` is a valid left-to-right path (0 <= state < S, never decreasing) for any finite
+    input.
     """
     m = _model_index(library, m)
     e = _model_emissions(library, m, X, mask)
@@ -863,7 +879,11 @@ def _viterbi_path(library: PrimitiveLibrary, m: int, e: np.ndarray, start: str):
     """viterbi of primitive m over its (T, S) emissions e (T >= 1)."""
     n_frames, s = e.shape
     log_stay = library.log_stay[:, m]
-    log_adv = library.log_advance[:, m]
+    # State 0 has no predecessor: -inf (not LOG_ZERO) in row 0 keeps it from "advancing" from
+    # nowhere when its own score falls below LOG_ZERO (a window ~1e150 or more from the
+    # model), which made the backtrace step to state -1.
+    log_adv = _writable(library.log_advance[:, m])
+    log_adv[0] = -np.inf
     if start == "uniform":
         delta = e[0] - np.log(s)
     elif start == "first":
@@ -874,12 +894,12 @@ def _viterbi_path(library: PrimitiveLibrary, m: int, e: np.ndarray, start: str):
     nb = _nb()
     if nb is not None:
         logprob = nb["viterbi_path"](_writable(e), _writable(delta), _writable(log_stay),
-                                     _writable(log_adv), states)
-        return float(logprob), states
+                                     log_adv, states)
+        return _floor(float(logprob)), states
     advanced = np.zeros((n_frames, s), dtype=bool)
     stay = np.empty(s)
     adv = np.empty(s)
-    adv[0] = LOG_ZERO
+    adv[0] = -np.inf
     for t in range(1, n_frames):
         np.add(delta, log_stay, out=stay)
         np.add(delta[:-1], log_adv[1:], out=adv[1:])
@@ -887,7 +907,7 @@ def _viterbi_path(library: PrimitiveLibrary, m: int, e: np.ndarray, start: str):
         np.maximum(stay, adv, out=delta)
         delta += e[t]
     cur = int(delta.argmax())
-    logprob = float(delta[cur])
+    logprob = _floor(float(delta[cur]))
     states[-1] = cur
     adv_rows = advanced.tolist()
     for t in range(n_frames - 1, 0, -1):
