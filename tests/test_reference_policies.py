@@ -139,3 +139,54 @@ def test_same_seed_same_decisions():
     b, _ = head_on(2, 1, 5)
     np.testing.assert_array_equal(a.positions, b.positions)
     assert a.decisions == b.decisions
+
+
+def _case1(seed, **kwargs):
+    env = recursive_crowd_env.parallel_env(scenario="paper_case1")
+    policies = {"walker_0": RecursiveLevelPolicy(1, **kwargs),
+                "walker_1": make_policy("straight"), "walker_2": make_policy("straight")}
+    return run_episode(env, policies, seed=seed)
+
+
+def test_paper_case1_level1_walker_passes_behind_the_crosser_and_avoids_both():
+    # The benchmark reports the rate over 50 seeds (README); here 8 seeds, of which the
+    # reference walker must come through at least 7 without contact, passing behind B.
+    clean = 0
+    for seed in range(8):
+        record = _case1(seed)
+        if record.collisions:
+            continue
+        clean += 1
+        # B crosses A's line (y = 0) from +y to -y at x = 3 m: passing behind its back, A
+        # reaches x = 3 m only once B is on the far side of A.
+        a, b = record.positions[:, 0], record.positions[:, 1]
+        k = int(np.argmax(a[:, 0] >= 3.0))
+        assert a[k, 0] >= 3.0 and b[k, 1] < a[k, 1], f"seed {seed}: A crossed in front of B"
+    assert clean >= 7
+
+
+def test_fallback_response_never_keeps_closer_than_the_recognised_primitive():
+    # The reasoner falls back on the next-best primitives only to clear the partner's
+    # predicted path: whatever it picks keeps at least as far away as the paper's argmax.
+    policy = RecursiveLevelPolicy(1)
+    argmax = RecursiveLevelPolicy(1, candidates=1)
+    argmax.reset(0)
+    gaps = []
+    respond = policy.reasoner.respond
+
+    def checked(walker, other, level):
+        chosen = respond(walker, other, level)
+        plain = argmax.reasoner.respond(walker, other, level)
+        gap = policy.reasoner._gap(walker.window, chosen.plan, chosen.partner_path)
+        plain_gap = argmax.reasoner._gap(walker.window, plain.plan, plain.partner_path)
+        gaps.append((gap, plain_gap, chosen.primitive != plain.primitive))
+        return chosen
+
+    policy.reasoner.respond = checked
+    for seed in range(4):
+        env = recursive_crowd_env.parallel_env(scenario="paper_case1")
+        run_episode(env, {"walker_0": policy, "walker_1": make_policy("straight"),
+                          "walker_2": make_policy("straight")}, seed=seed)
+    assert gaps
+    assert all(gap >= plain - 1e-12 for gap, plain, _ in gaps)
+    assert any(changed for _, _, changed in gaps), "crossings need a fallback now and then"
