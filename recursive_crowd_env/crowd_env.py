@@ -169,8 +169,10 @@ class CrowdParallelEnv(ParallelEnv):
             high = np.concatenate([high, [big, big], np.tile([big, big, big, big, 1.0], k)])
         self._obs_low = low.astype(np.float32)
         self._obs_high = high.astype(np.float32)
-        self._obs_low64 = self._obs_low.astype(float)
-        self._obs_high64 = self._obs_high.astype(float)
+        # The bounds once per walker, sliced to the live ones: same-shape numpy loops are
+        # cheaper than broadcasting ones on arrays this small.
+        self._obs_low_rows = np.tile(self._obs_low.astype(float), (n, 1))
+        self._obs_high_rows = np.tile(self._obs_high.astype(float), (n, 1))
         self._zero_terms_vanish = all(math.copysign(1.0, cfg[k]) > 0
                                       for k in ("collision_penalty", "personal_space_penalty"))
         self._observation_space = gymnasium.spaces.Box(self._obs_low, self._obs_high,
@@ -261,18 +263,16 @@ class CrowdParallelEnv(ParallelEnv):
         self._targets, self._target_times = select_targets_from_pairs(
             len(self.possible_agents), *self._directed, ph.positions, ph.velocities,
             C.COLLISION_DISTANCE, self.config["target_horizon"])
-        # Each walker's target in its trunk frame (:data:`NO_PARTNER` when it has none), which
-        # the trunk-frame observation holds, and its bearing, which the neck turns to (0 when
-        # none): state_vector.partner_trunk and neck_yaw_towards, for the walkers with one.
-        self._has_target = self._targets >= 0
-        w = np.flatnonzero(self._has_target)
-        t = self._targets[w]
-        offset = to_frame(ph.positions[t] - ph.positions[w], ph.rotation[w])
-        self._neck = np.zeros(len(self.possible_agents))
-        self._neck[w] = np.arctan2(offset[:, 1], offset[:, 0])
-        self._target_trunk = self._no_targets[4].copy()
-        self._target_trunk[w, :2] = offset
-        self._target_trunk[w, 2] = wrap_relative_heading(ph.headings[t] - ph.headings[w])
+        # Each walker's target in its trunk frame (state_vector.partner_trunk; NO_PARTNER when
+        # it has none), which the trunk-frame observation holds, and its bearing, which the
+        # neck turns to (0 when none).
+        has = self._has_target = self._targets >= 0
+        j = np.where(has, self._targets, self._arange)
+        offset = to_frame(ph.positions.take(j, axis=0) - ph.positions, ph.rotation)
+        rel = wrap_relative_heading(ph.headings[j] - ph.headings)
+        self._neck = np.where(has, np.arctan2(offset[:, 1], offset[:, 0]), 0.0)
+        self._target_trunk = np.where(has[:, None], np.concatenate([offset, rel[:, None]], axis=1),
+                                      NO_PARTNER)
 
     def _sparse(self) -> bool:
         """Whether the extended observation is built from the sensing pairs (linear time) rather
@@ -308,8 +308,9 @@ class CrowdParallelEnv(ParallelEnv):
         if self.config["observation"] == "extended":
             parts.extend(self._extended(idx))
         # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.
-        obs = np.minimum(np.maximum(np.concatenate(parts, axis=1), self._obs_low64),
-                         self._obs_high64)
+        m = idx.size
+        obs = np.minimum(np.maximum(np.concatenate(parts, axis=1), self._obs_low_rows[:m]),
+                         self._obs_high_rows[:m])
         return dict(zip(self.agents, obs.astype(np.float32), strict=True))
 
     def _extended(self, idx: np.ndarray) -> list[np.ndarray]:
@@ -352,10 +353,6 @@ class CrowdParallelEnv(ParallelEnv):
         cols = 5 * slot[:, None] + np.arange(5)
         neigh[row[:, None], cols] = np.concatenate([rel, vel, np.ones((src.size, 1))], axis=1)
 
-    # Columns of the per-walker block that _infos slices the array entries from.
-    _BLOCK = (("position", 0, 2), ("velocity", 2, 4), ("trunk_velocity", 4, 7),
-              ("joints", 7, 27), ("start", 27, 29), ("goal", 29, 31))
-
     def _infos(self) -> dict[str, dict[str, Any]]:
         ph = self._physics
         live = ph.live
@@ -366,7 +363,8 @@ class CrowdParallelEnv(ParallelEnv):
         every = live.size == n
         wrapped = wrap_angle(ph.headings)
         # One fresh block per call: every array handed out is a slice of it (or of a gather
-        # from it), so no entry aliases the environment's state or another entry.
+        # from it), so no entry aliases the environment's state or another entry. Columns:
+        # position 0:2, velocity 2:4, trunk velocity 4:7, joints 7:27, start 27:29, goal 29:31.
         block = np.concatenate([ph.positions, ph.velocities, self._trunk, self._joints,
                                 self._starts, self._goals], axis=1)
         src, dst, _ = self._directed
@@ -374,23 +372,23 @@ class CrowdParallelEnv(ParallelEnv):
         if src.size:
             # The state vector of the neighbour with the walker as its partner:
             # state_vector.partner_trunk of src seen from dst.
-            offset = to_frame(ph.positions[src] - ph.positions[dst], ph.rotation[dst])
+            offset = to_frame(ph.positions.take(src, axis=0) - ph.positions.take(dst, axis=0),
+                              ph.rotation.take(dst, axis=1))
             rel = wrap_relative_heading(ph.headings[src] - ph.headings[dst])
-            rows = block[dst]
+            rows = block.take(dst, axis=0)
             vectors = np.concatenate([rows[:, 4:27], offset, rel[:, None]], axis=1)
-            pos, vel, trunk, joints, start, goal = (list(rows[:, lo:hi])
-                                                    for _, lo, hi in self._BLOCK)
+            # Slicing each row is cheaper than making a list per column.
             entries = [
-                {"position": p, "heading": h, "velocity": v, "yaw_rate": w,
-                 "trunk_velocity": t, "joints": q, "start": s0, "goal": g,
-                 "preferred_speed": u, "state_vector": x}
-                for p, h, v, w, t, q, s0, g, u, x in zip(
-                    pos, wrapped[dst].tolist(), vel, ph.yaw_rates[dst].tolist(), trunk, joints,
-                    start, goal, self._speeds[dst].tolist(), vectors, strict=True)]
-            entry_names = [names[k] for k in dst.tolist()]
-            bounds = np.searchsorted(src, live).tolist() + [src.size]
-            neighbours = [dict(zip(entry_names[lo:hi], entries[lo:hi], strict=True))
-                          for lo, hi in zip(bounds[:-1], bounds[1:], strict=False)]
+                {"position": r[0:2], "heading": h, "velocity": r[2:4], "yaw_rate": w,
+                 "trunk_velocity": r[4:7], "joints": r[7:27], "start": r[27:29],
+                 "goal": r[29:31], "preferred_speed": u, "state_vector": x}
+                for r, h, w, u, x in zip(
+                    rows, wrapped[dst].tolist(), ph.yaw_rates[dst].tolist(),
+                    self._speeds[dst].tolist(), vectors, strict=True)]
+            neighbours = [{} for _ in range(live.size)]
+            at = (src if every else np.searchsorted(live, src)).tolist()
+            for row, k, entry in zip(at, dst.tolist(), entries, strict=True):
+                neighbours[row][names[k]] = entry
         else:
             neighbours = [{} for _ in range(live.size)]
 
@@ -398,32 +396,30 @@ class CrowdParallelEnv(ParallelEnv):
             return (x if every else x[live]).tolist()
 
         if not every:
-            block = block[live]
-        pos, vel, trunk, joints, start, goal = (list(block[:, lo:hi])
-                                                for _, lo, hi in self._BLOCK)
+            block = block.take(live, axis=0)
         step, time = self.num_steps, self.num_steps * self.dt
         new_collisions = self._new_collisions
         infos = {}
-        for (a, k, p, h, v, w, t, q, s0, g, speed, dist_goal, reached, collisions, tgt, t_hit,
-             nb) in zip(
-                self.agents, live.tolist(), pos, pick(wrapped), vel, pick(ph.yaw_rates), trunk,
-                joints, start, goal, pick(self._speeds), pick(self._dist_goal),
-                pick(self._goal_reached), pick(self._collisions), pick(self._targets),
-                pick(self._target_times), neighbours, strict=True):
+        for (a, k, r, h, w, speed, dist_goal, reached, collisions, tgt, t_hit, nb) in zip(
+                self.agents, live.tolist(), block, pick(wrapped), pick(ph.yaw_rates),
+                pick(self._speeds), pick(self._dist_goal), pick(self._goal_reached),
+                pick(self._collisions), pick(self._targets), pick(self._target_times),
+                neighbours, strict=True):
             infos[a] = {
-                "position": p,
+                "position": r[0:2],
                 "heading": h,
-                "velocity": v,
+                "velocity": r[2:4],
                 "yaw_rate": w,
-                "trunk_velocity": t,
-                "joints": q,
-                "start": s0,
-                "goal": g,
+                "trunk_velocity": r[4:7],
+                "joints": r[7:27],
+                "start": r[27:29],
+                "goal": r[29:31],
                 "preferred_speed": speed,
                 "distance_to_goal": dist_goal,
                 "goal_reached": reached,
                 "collisions": collisions,
-                "new_collisions": [names[c] for c in new_collisions[k]],
+                "new_collisions": [names[c] for c in new_collisions[k]] if new_collisions[k]
+                else [],
                 "target": names[tgt] if tgt >= 0 else None,
                 "has_target": tgt >= 0,
                 "target_collision_time": t_hit,
@@ -489,7 +485,8 @@ class CrowdParallelEnv(ParallelEnv):
             self._collisions[j] += 1
 
         self._trunk = self._trunk_velocity()
-        dist_goal = np.hypot(*(self._goals - ph.positions).T)
+        to_goal = self._goals - ph.positions
+        dist_goal = np.hypot(to_goal[:, 0], to_goal[:, 1])
         self._dist_goal = dist_goal if len(ph.live) == n else np.where(ph.alive, dist_goal,
                                                                          self._dist_goal)
         self._select_targets()
@@ -513,13 +510,14 @@ class CrowdParallelEnv(ParallelEnv):
         else:
             hits = None
         pi, pj, dist = ph.pairs
-        if pi.size or not self._zero_terms_vanish:
-            # min over neighbours of (distance - contact) < space iff some pair is: rounding
-            # is monotonic, so the pair list answers it without the nearest-neighbour matrix.
-            close = (dist - C.COLLISION_DISTANCE) < cfg["personal_space"]
+        # min over neighbours of (distance - contact) < space iff some pair is: rounding is
+        # monotonic, so the pair list answers it without the nearest-neighbour matrix.
+        close = (dist - C.COLLISION_DISTANCE) < cfg["personal_space"] if pi.size else None
+        if (close is not None and close.any()) or not self._zero_terms_vanish:
             crowded = np.zeros(n, dtype=bool)
-            crowded[pi[close]] = True
-            crowded[pj[close]] = True
+            if close is not None:
+                crowded[pi[close]] = True
+                crowded[pj[close]] = True
             reward = reward - cfg["personal_space_penalty"] * self.dt * crowded[sel]
         reward = reward + cfg["arrival_reward"] * reached
         truncate = self.num_steps >= self.max_cycles

@@ -125,36 +125,53 @@ def joint_angles(phase, trunk_velocity, lateral_accel, neck_yaw):
 #   trunk forward lean, neck pitch, shoulder abduction: 3 a
 # (hips, knees and ankles at their own leg's phase, shoulders and elbows at the other leg's).
 # The lateral lean and the neck, which are clipped, are set apart.
-_LEGS = np.array([-0.0, np.pi] * 4)                           # L, R, L, R, ...
-_SHIFT = np.array([-0.0, -0.0, -1.2, -1.2, -0.0, -0.0, 0.4, 0.4])
-_N_COS = 4                           # cos of the first four angles, sin of the others, then 1
-_ONE = 8
+_LEGS = np.array([-0.0, np.pi] * 3)                  # L, R, L, R, L, R plus
+_SHIFT = np.array([-0.0, -0.0, -1.2, -1.2, 0.4, 0.4])  # these; f = [cos of them, sin of them, 1]
+_COS_L, _COS_R, _COS_L_KNEE, _COS_R_KNEE = 0, 1, 2, 3
+_SIN_L, _SIN_R, _SIN_L_ANKLE, _SIN_R_ANKLE = 6, 7, 10, 11
+_ONE = 12
 _Z = -0.0
 _TABLE = np.array([
     # base      gain      offset    slope     f
-    [_Z,        1.0,      _Z,       1.0,      _ONE],   # trunk_lean_lateral (set apart)
-    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # trunk_lean_forward
-    [_Z,        -_D(4.0), _Z,       1.0,      0],      # trunk_rotation          cos L
-    [_Z,        _D(4.0),  _Z,       1.0,      0],      # pelvis_rotation         cos L
-    [_Z,        1.0,      _Z,       1.0,      _ONE],   # neck_yaw (set apart)
-    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # neck_pitch
-    [_Z,        1.0,      _D(10.0), _D(20.0), 0],      # left_hip_flexion        cos L
-    [_Z,        _D(4.0),  _Z,       1.0,      4],      # left_hip_abduction      sin L
-    [_Z,        _D(30.0), 1.0,      -1.0,     2],      # left_knee_flexion       cos(L - 1.2)
-    [_Z,        1.0,      _D(-2.5), _D(12.5), 6],      # left_ankle_dorsiflexion sin(L + 0.4)
-    [_Z,        1.0,      _D(10.0), _D(20.0), 1],      # right_hip_flexion       cos R
-    [_Z,        _D(4.0),  _Z,       1.0,      5],      # right_hip_abduction     sin R
-    [_Z,        _D(30.0), 1.0,      -1.0,     3],      # right_knee_flexion      cos(R - 1.2)
-    [_Z,        1.0,      _D(-2.5), _D(12.5), 7],      # right_ankle_dorsiflexion sin(R + 0.4)
-    [_Z,        _D(15.0), _Z,       1.0,      1],      # left_shoulder_flexion   cos R
-    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # left_shoulder_abduction
-    [_D(20.0),  _D(12.5), 1.0,      -1.0,     1],      # left_elbow_flexion      cos R
-    [_Z,        _D(15.0), _Z,       1.0,      0],      # right_shoulder_flexion  cos L
-    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],   # right_shoulder_abduction
-    [_D(20.0),  _D(12.5), 1.0,      -1.0,     0],      # right_elbow_flexion     cos L
+    [_Z,        1.0,      _Z,       1.0,      _ONE],          # trunk_lean_lateral (set apart)
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],          # trunk_lean_forward
+    [_Z,        -_D(4.0), _Z,       1.0,      _COS_L],        # trunk_rotation
+    [_Z,        _D(4.0),  _Z,       1.0,      _COS_L],        # pelvis_rotation
+    [_Z,        1.0,      _Z,       1.0,      _ONE],          # neck_yaw (set apart)
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],          # neck_pitch
+    [_Z,        1.0,      _D(10.0), _D(20.0), _COS_L],        # left_hip_flexion
+    [_Z,        _D(4.0),  _Z,       1.0,      _SIN_L],        # left_hip_abduction
+    [_Z,        _D(30.0), 1.0,      -1.0,     _COS_L_KNEE],   # left_knee_flexion
+    [_Z,        1.0,      _D(-2.5), _D(12.5), _SIN_L_ANKLE],  # left_ankle_dorsiflexion
+    [_Z,        1.0,      _D(10.0), _D(20.0), _COS_R],        # right_hip_flexion
+    [_Z,        _D(4.0),  _Z,       1.0,      _SIN_R],        # right_hip_abduction
+    [_Z,        _D(30.0), 1.0,      -1.0,     _COS_R_KNEE],   # right_knee_flexion
+    [_Z,        1.0,      _D(-2.5), _D(12.5), _SIN_R_ANKLE],  # right_ankle_dorsiflexion
+    [_Z,        _D(15.0), _Z,       1.0,      _COS_R],        # left_shoulder_flexion
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],          # left_shoulder_abduction
+    [_D(20.0),  _D(12.5), 1.0,      -1.0,     _COS_R],        # left_elbow_flexion
+    [_Z,        _D(15.0), _Z,       1.0,      _COS_L],        # right_shoulder_flexion
+    [_Z,        _D(3.0),  _Z,       1.0,      _ONE],          # right_shoulder_abduction
+    [_D(20.0),  _D(12.5), 1.0,      -1.0,     _COS_L],        # right_elbow_flexion
 ])
 _BASE, _GAIN, _OFFSET, _SLOPE = _TABLE[:, :4].T.copy()
 _F = _TABLE[:, 4].astype(np.intp)
+_TILED: dict[int, tuple[np.ndarray, ...]] = {}
+
+
+def _tiled(n: int) -> tuple[np.ndarray, ...]:
+    """The table's constants repeated for ``n`` walkers (read-only): numpy's same-shape loops
+    cost a fraction of its broadcasting ones on arrays this small."""
+    tiles = _TILED.get(n)
+    if tiles is None:
+        if len(_TILED) > 64:
+            _TILED.clear()
+        tiles = tuple(np.tile(c, (n, 1)) for c in (_SHIFT, _BASE, _OFFSET, _SLOPE)) + (
+            np.ones((n, 1)),)
+        for t in tiles:
+            t.flags.writeable = False
+        _TILED[n] = tiles
+    return tiles
 
 
 def _joint_angles(phase, v, speed, lateral_accel, neck_yaw):
@@ -162,12 +179,12 @@ def _joint_angles(phase, v, speed, lateral_accel, neck_yaw):
 
     One array expression for all joints instead of a few numpy calls per joint: a small crowd's
     step is mostly the fixed cost of numpy calls."""
+    shift, base, offset, slope, one = _tiled(phase.shape[0])
     a = np.minimum(speed / REFERENCE_SPEED, _MAX_AMPLITUDE)
     lateral = np.asarray(lateral_accel, dtype=float).reshape(-1) + v[:, 0] * v[:, 2]
-    angle = (phase[:, None] + _LEGS) + _SHIFT
-    f = np.concatenate([np.cos(angle[:, :_N_COS]), np.sin(angle[:, _N_COS:]),
-                        np.ones((phase.shape[0], 1))], axis=1)
-    q = _BASE + (a[:, None] * _GAIN) * (_OFFSET + _SLOPE * f[:, _F])
+    angle = (phase[:, None] + _LEGS) + shift
+    f = np.concatenate([np.cos(angle), np.sin(angle), one], axis=1).take(_F, axis=1)
+    q = base + (a[:, None] * _GAIN) * (offset + slope * f)
     q[:, 0] = np.minimum(np.maximum(np.arctan(lateral / GRAVITY), -_MAX_LEAN), _MAX_LEAN)
     neck = np.asarray(neck_yaw, dtype=float).reshape(-1)
     q[:, 4] = np.minimum(np.maximum(neck, -_MAX_NECK), _MAX_NECK)

@@ -26,6 +26,20 @@ from .state_vector import (
 
 _ACTION_LOW = ACTION_LOW.astype(float)
 _ACTION_HIGH = ACTION_HIGH.astype(float)
+_BOUNDS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _action_bounds(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The action bounds repeated for ``n`` walkers (read-only): on arrays this small, numpy's
+    same-shape loops cost half of its broadcasting ones."""
+    bounds = _BOUNDS.get(n)
+    if bounds is None:
+        if len(_BOUNDS) > 64:
+            _BOUNDS.clear()
+        bounds = _BOUNDS[n] = (np.tile(_ACTION_LOW, (n, 1)), np.tile(_ACTION_HIGH, (n, 1)))
+        for b in bounds:
+            b.flags.writeable = False
+    return bounds
 
 
 def command_to_velocity(heading, velocity, yaw_rate, command, dt=DT,
@@ -35,12 +49,13 @@ def command_to_velocity(heading, velocity, yaw_rate, command, dt=DT,
 
     The command is clipped to the action bounds first; the planar change is limited in norm,
     so a walker turns its velocity and brakes at the same bounded rate in every direction.
-    ``rotation`` (N, 4), the :func:`state_vector.heading_rotation` of ``heading``, may be
+    ``rotation``, the :func:`state_vector.heading_rotation` (2, N, 4) of ``heading``, may be
     passed instead of ``heading`` when it is at hand (as the physics has it every step).
     """
     # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.
-    command = np.minimum(np.maximum(np.asarray(command, dtype=float).reshape(-1, 3),
-                                    _ACTION_LOW), _ACTION_HIGH)
+    command = np.asarray(command, dtype=float).reshape(-1, 3)
+    low, high = _action_bounds(command.shape[0])
+    command = np.minimum(np.maximum(command, low), high)
     if rotation is None:
         rotation = heading_rotation(np.asarray(heading, dtype=float).reshape(-1))
     velocity = np.asarray(velocity, dtype=float).reshape(-1, 2)

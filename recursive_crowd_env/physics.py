@@ -35,7 +35,7 @@ of all pairs (measured break-even on this project's machines; both give the same
 
 
 def _pair_distances(positions, i, j):
-    d = positions[i] - positions[j]
+    d = positions.take(i, axis=0) - positions.take(j, axis=0)  # take: a fast row gather
     # The same einsum as ``distances``, so that pair and matrix distances agree to the bit.
     return np.sqrt(np.einsum("ij,ij->i", d, d))
 
@@ -179,8 +179,8 @@ class CrowdPhysics:
 
     @property
     def rotation(self) -> np.ndarray:
-        """(N, 4) ``[cos, sin, -sin, cos]`` of :attr:`headings`
-        (:func:`state_vector.heading_rotation`), for ``to_frame`` and ``to_world``."""
+        """(2, N, 4) the cosines and sines of :attr:`headings` as
+        :func:`state_vector.heading_rotation` arranges them for ``to_world`` and ``to_frame``."""
         return self._rotation
 
     def __getstate__(self):
@@ -323,7 +323,7 @@ class CrowdPhysics:
         elif live.size:
             new_v, new_w = command_to_velocity(None, self.velocities[live], self.yaw_rates[live],
                                                commands[live], self.dt,
-                                               rotation=self._rotation[live])
+                                               rotation=self._rotation[:, live])
             self._write(live, new_v, new_w)
         self.space.step(self.dt)
         self._read(live)
@@ -335,8 +335,10 @@ class CrowdPhysics:
         if not i.size:
             self._contacts = self._contacts[:0]
             return []
-        keys = i.astype(np.int64) * len(self.bodies) + j
         touching = dist < COLLISION_DISTANCE
+        if not self._contacts.size and not touching.any():  # the usual case: nothing to do
+            return []
+        keys = i.astype(np.int64) * len(self.bodies) + j
         released = dist > COLLISION_DISTANCE + CONTACT_RELEASE_MARGIN
         if self._contacts.size:
             at = np.minimum(np.searchsorted(self._contacts, keys), self._contacts.size - 1)

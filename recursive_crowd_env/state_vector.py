@@ -59,23 +59,34 @@ def rotate_to_world(vector, heading):
 
 
 def heading_rotation(heading):
-    """(N, 4) ``[cos, sin, -sin, cos]`` of headings (N,) rad, for :func:`to_frame` and
-    :func:`to_world`: a crowd's cosines and sines, taken once per step and shared."""
+    """(2, N, 4) the rotations of headings (N,) rad for :func:`to_world` (``[0]``: rows
+    ``[cos, sin, -sin, cos]``) and :func:`to_frame` (``[1]``: ``[cos, -sin, sin, cos]``): a
+    crowd's cosines and sines, taken once per step and shared."""
     c, s = np.cos(heading), np.sin(heading)
-    return np.array([c, s, -s, c]).T
+    ns = -s
+    return np.ascontiguousarray(np.array([c, s, ns, c, c, ns, s, c]).reshape(2, 4, -1)
+                                .transpose(0, 2, 1))
+
+
+# x, x, y, y of each vector: times a rotation's rows, the two halves sum to the rotated vector.
+_XXYY = np.array([0, 0, 1, 1])
 
 
 def to_frame(vector, rotation):
-    """:func:`rotate_to_frame` of (N, 2) vectors with :func:`heading_rotation` rows (N, 4).
+    """:func:`rotate_to_frame` of (N, 2) vectors with a :func:`heading_rotation` (2, N, 4).
 
-    ``x [cos, -sin] + y [sin, cos]`` is, element by element, the products and sums of
-    :func:`rotate_to_frame`, so the results are the same to the bit."""
-    return vector[:, :1] * rotation[:, ::2] + vector[:, 1:2] * rotation[:, 1::2]
+    ``[x cos + y sin, x (-sin) + y cos]``: element by element the products and sums of
+    :func:`rotate_to_frame`, so the results are the same to the bit (in two numpy calls fewer,
+    and without broadcasting, which costs more than the arithmetic on arrays this small)."""
+    p = vector.take(_XXYY, axis=1) * rotation[1]
+    return p[:, :2] + p[:, 2:]
 
 
 def to_world(vector, rotation):
-    """:func:`rotate_to_world` of (N, 2) vectors with :func:`heading_rotation` rows (N, 4)."""
-    return vector[:, :1] * rotation[:, :2] + vector[:, 1:2] * rotation[:, 2:]
+    """:func:`rotate_to_world` of (N, 2) vectors with a :func:`heading_rotation` (2, N, 4):
+    ``[x cos + y (-sin), x sin + y cos]``."""
+    p = vector.take(_XXYY, axis=1) * rotation[0]
+    return p[:, :2] + p[:, 2:]
 
 
 def trunk_velocity(heading, velocity, yaw_rate):

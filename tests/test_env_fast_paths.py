@@ -598,6 +598,16 @@ def _layouts():
     yield "coincident", np.repeat(rng.uniform(-3, 3, (20, 2)), 3, axis=0)
 
 
+@pytest.mark.parametrize("zero", [0.0, -0.0])
+def test_zero_reward_weights_of_either_sign(zero):
+    # The step leaves out penalty terms that are all zeros, which only holds for weights
+    # without the sign bit; -0.0 weights must take the full expression.
+    kw = dict(scenario="circle", scenario_kwargs={"n_agents": 6, "radius": 2.0},
+              progress_reward=zero, collision_penalty=zero, personal_space_penalty=zero,
+              arrival_reward=zero, personal_space=0.6, max_cycles=300)
+    assert run_side_by_side(recursive_crowd_env.parallel_env(**kw), ReferenceEnv(**kw)) >= 60
+
+
 @pytest.mark.parametrize("radius", [0.5200001, 1.3, 2.5, 2.5 * (1 + 1e-9) + 1e-6, 7.0])
 def test_grid_pairs_equal_all_pairs(radius):
     rng = np.random.default_rng(5)
