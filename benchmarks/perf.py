@@ -205,13 +205,20 @@ class HmmlearnScoring:
         logprob, states = h.decode(x, algorithm="viterbi")
         return float(logprob), np.asarray(states, dtype=np.intp)
 
+    def viterbi_many(self, library, ms, X, mask=None, start="uniform"):
+        return [self.viterbi(library, m, X, mask, start) for m in ms]
+
     def recognise(self, library, X, mask=None, start="uniform"):
         from policies.primitives.kernels import Recognition
 
         scores = self.forward_loglik(library, X, mask, start)
         best = int(np.argmax(scores))
         logprob, states = self.viterbi(library, best, X, mask, start)
-        return Recognition(best, float(scores[best]), states, logprob, library.n_primitives)
+        # the Viterbi score of every primitive, which the reference policies rank fallbacks by
+        ranking = np.array([self.viterbi(library, m, X, mask, start)[0]
+                            for m in range(library.n_primitives)])
+        return Recognition(best, float(scores[best]), states, logprob, library.n_primitives,
+                           ranking)
 
 
 @contextmanager
@@ -220,7 +227,7 @@ def patched_kernels(scoring):
     inside the block: the policies import the kernel functions at call time."""
     from policies.primitives import kernels
 
-    names = ("forward_loglik", "viterbi", "recognise")
+    names = ("forward_loglik", "viterbi", "viterbi_many", "recognise")
     saved = {n: getattr(kernels, n) for n in names}
     try:
         for n in names:

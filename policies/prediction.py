@@ -21,17 +21,18 @@ VELOCITY_DIMS = np.arange(0, 3)
 
 
 def integrate_plan(position, heading, commands, dt=DT):
-    """Positions (H, 2) and headings (H,) of a walker following trunk ``commands`` (H, 3).
+    """Positions (..., H, 2) and headings (..., H) of a walker following trunk ``commands``
+    (..., H, 3); leading axes are alternative plans from the same pose.
 
     Commands are taken as reached at once (no acceleration bound): a prediction, not a
     simulation, and a vectorised one.
     """
     commands = np.asarray(commands, dtype=float)
-    headings = heading + np.cumsum(commands[:, 2]) * dt
+    headings = heading + np.cumsum(commands[..., 2], axis=-1) * dt
     c, s = np.cos(headings), np.sin(headings)
-    world = np.stack([c * commands[:, 0] - s * commands[:, 1],
-                      s * commands[:, 0] + c * commands[:, 1]], axis=1)
-    return np.asarray(position, float) + np.cumsum(world, axis=0) * dt, headings
+    world = np.stack([c * commands[..., 0] - s * commands[..., 1],
+                      s * commands[..., 0] + c * commands[..., 1]], axis=-1)
+    return np.asarray(position, float) + np.cumsum(world, axis=-2) * dt, headings
 
 
 def straight_line(position, velocity, horizon, dt=DT):

@@ -103,7 +103,7 @@ class RecursiveReasoner:
 
     def __init__(self, library, horizon=150, predictor="constant_velocity",
                  recognition_dims="velocity_partner", synthesis="expected", rng=None,
-                 candidates=20, clearance=COLLISION_DISTANCE + 0.1):
+                 candidates=8, clearance=COLLISION_DISTANCE + 0.1):
         if getattr(library, "frame", "reference") != "reference":
             raise ValueError(f"the reference policies need a library built in the 'reference' "
                              f"frame; this one was built in {library.frame!r}")
@@ -135,7 +135,7 @@ class RecursiveReasoner:
 
     def respond(self, walker: View, other: View, level: int) -> Response:
         """What ``walker`` does at ``level`` >= 1 about ``other``."""
-        from .primitives.kernels import forward_loglik, recognise, viterbi
+        from .primitives.kernels import recognise, viterbi_many
 
         partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1)
         x, mask, n_observed = self.sequence(walker, other, partner_pos, partner_head)
@@ -150,17 +150,18 @@ class RecursiveReasoner:
             # most likely primitive among the next best whose plan does (or, if none does,
             # the one that keeps farthest away). The paper's argmax replays a primitive at the
             # timing of its demonstration, which in a crossing often means braking too late.
-            scores = forward_loglik(self.library, x, mask=mask, start="uniform")
-            for m in np.argsort(-scores, kind="stable")[:self.candidates].tolist():
-                if m == best:
-                    continue
-                _, states = viterbi(self.library, m, x, mask=mask, start="uniform")
-                plan_m = self._plan(m, int(states[n_observed - 1]))
-                gap_m = self._gap(walker.window, plan_m, partner_pos)
-                if gap_m > gap:
-                    best, loglik, plan, gap = m, float(scores[m]), plan_m, gap_m
-                if gap >= self.clearance:
-                    break
+            # Ranked by Viterbi score, which recognition has computed for every primitive.
+            scores = found.viterbi_scores
+            ranked = [m for m in np.argsort(-scores, kind="stable")[:self.candidates].tolist()
+                      if m != best]
+            paths = viterbi_many(self.library, ranked, x, mask=mask, start="uniform")
+            plans = np.stack([self._plan(m, int(states[n_observed - 1]))
+                              for m, (_, states) in zip(ranked, paths, strict=True)])
+            gaps = self._gap(walker.window, plans, partner_pos)
+            clear = np.flatnonzero(gaps >= self.clearance)
+            k = int(clear[0]) if clear.size else int(np.argmax(gaps))
+            if gaps[k] > gap:
+                best, loglik, plan, gap = ranked[k], float(scores[ranked[k]]), plans[k], gaps[k]
         return Response(plan=plan, primitive=best, loglik=loglik, partner_path=partner_pos,
                         partner_primitive=partner_primitive)
 
@@ -174,12 +175,15 @@ class RecursiveReasoner:
         return outputs[:, 0:3].copy()
 
     @staticmethod
-    def _gap(window: Window, plan: np.ndarray, partner_path: np.ndarray) -> float:
-        """Smallest predicted distance (m) between a walker following ``plan`` and its partner
-        on ``partner_path``."""
+    def _gap(window: Window, plan: np.ndarray, partner_path: np.ndarray):
+        """Smallest predicted distance (m) between a walker following ``plan`` (H, 3) and its
+        partner on ``partner_path``; an array of them for a stack of plans (K, H, 3)."""
         own, _ = integrate_plan(window.positions[-1], window.headings[-1], plan)
-        n = min(len(own), len(partner_path))
-        return float(np.min(np.hypot(*(own[:n] - partner_path[:n]).T))) if n else np.inf
+        n = min(own.shape[-2], len(partner_path))
+        if n == 0:
+            return np.full(own.shape[:-2], np.inf) if own.ndim > 2 else np.inf
+        gaps = np.min(np.linalg.norm(own[..., :n, :] - partner_path[:n], axis=-1), axis=-1)
+        return gaps if own.ndim > 2 else float(gaps)
 
     def sequence(self, walker: View, other: View, partner_pos, partner_head):
         """The (T, 26) sequence of eq. 2 and its observation mask, and the observed length."""
@@ -267,7 +271,7 @@ class RecursiveLevelPolicy(BasePolicy):
                  commitment: float = 1.5, recognition_dims="velocity_partner",
                  variance_floor=None, synthesis: str = "expected",
                  safety_distance: float = COLLISION_DISTANCE, reconsider_time: float = 0.5,
-                 candidates: int = 20, clearance: float = COLLISION_DISTANCE + 0.1):
+                 candidates: int = 8, clearance: float = COLLISION_DISTANCE + 0.1):
         super().__init__()
         if isinstance(level, bool) or int(level) != level or not 0 <= level <= 4:
             raise ValueError(f"level must be an integer in 0..4, got {level!r}")

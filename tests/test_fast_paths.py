@@ -244,6 +244,15 @@ def test_recognise_is_argmax_of_forward(floored, backend):
             assert found.viterbi == pytest.approx(lp, rel=1e-12, abs=1e-12)
             np.testing.assert_array_equal(found.states, path)
             assert 1 <= found.candidates <= floored.n_primitives
+            # the ranking it returns is viterbi_all's, and viterbi_many is viterbi per model
+            vit_found = found.viterbi_scores
+            np.testing.assert_allclose(vit_found, vit, rtol=1e-12, atol=1e-12)
+            ms = [int(m) for m in np.argsort(-vit, kind="stable")[:8]]
+            for m, (lp_m, path_m) in zip(ms, K.viterbi_many(floored, ms, x, mask=mask,
+                                                              start=start), strict=True):
+                lp_1, path_1 = K.viterbi(floored, m, x, mask=mask, start=start)
+                assert lp_m == pytest.approx(lp_1, rel=1e-12, abs=1e-12)
+                np.testing.assert_array_equal(path_m, path_1)
     # nothing observed: every Viterbi score is the same, every primitive is a candidate
     assert K.recognise(floored, *seqs[-1]).candidates == floored.n_primitives
 
@@ -272,7 +281,8 @@ def test_episode_with_and_without_pruning_agrees():
         scores = K.forward_loglik(library, X, mask=mask, start=start)
         best = int(np.argmax(scores))
         lp, states = K.viterbi(library, best, X, mask=mask, start=start)
-        return K.Recognition(best, float(scores[best]), states, lp, library.n_primitives)
+        vit, _ = K.viterbi_all(library, X, mask=mask, start=start)
+        return K.Recognition(best, float(scores[best]), states, lp, library.n_primitives, vit)
 
     outcomes = []
     original = K.recognise

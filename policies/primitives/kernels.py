@@ -681,6 +681,8 @@ class Recognition(NamedTuple):
     states: np.ndarray    # (T,) its Viterbi state path (as kernels.viterbi)
     viterbi: float        # the log-probability of that path
     candidates: int       # primitives whose forward was computed
+    viterbi_scores: np.ndarray  # (M,) every primitive's Viterbi log-probability (a ranking
+    #                             within log_path_count of the forward's, at no extra cost)
 
 
 @functools.lru_cache(maxsize=4096)
@@ -744,7 +746,7 @@ def recognise(library: PrimitiveLibrary, X, mask=None, start: str = "uniform") -
     best = int(cand[k])
     e = np.concatenate([b[:, :, k] for b in sub]) - log_stay[:, best]
     logprob, states = _viterbi_path(library, best, e, start)
-    return Recognition(best, float(scores[k]), states, logprob, len(cand))
+    return Recognition(best, float(scores[k]), states, logprob, len(cand), vit)
 
 
 def _viterbi_plan(library, plan, log_start, nb) -> np.ndarray:
@@ -875,6 +877,24 @@ def viterbi(library: PrimitiveLibrary, m: int, X, mask=None, start: str = "unifo
     return _viterbi_path(library, m, e, start)
 
 
+def viterbi_many(library: PrimitiveLibrary, ms, X, mask=None, start: str = "uniform"):
+    """:func:`viterbi` of each primitive of ``ms`` for one ``X``: a list of ``(logprob,
+    states)``, equal to the single calls to rounding, with the emissions of all of them
+    computed in one matrix product instead of one per primitive."""
+    ms = [_model_index(library, m) for m in ms]
+    if not ms:
+        return []
+    if _is_emissions(X):
+        return [viterbi(library, m, X, mask=mask, start=start) for m in ms]
+    n_frames = int(np.shape(X)[0])
+    if n_frames == 0:
+        raise ValueError("viterbi needs at least one frame")
+    plan = _emission_plan(library, X, mask, stay=False)
+    e = _apply_plan(library, plan, n_frames, False, cols=ms)
+    return [_viterbi_path(library, m, np.ascontiguousarray(e[:, :, k]), start)
+            for k, m in enumerate(ms)]
+
+
 def _viterbi_path(library: PrimitiveLibrary, m: int, e: np.ndarray, start: str):
     """viterbi of primitive m over its (T, S) emissions e (T >= 1)."""
     n_frames, s = e.shape
@@ -958,19 +978,17 @@ def synthesize(library: PrimitiveLibrary, m: int, state: int, n_frames: int, rng
                 cur += 1
             out.append(cur)
     elif mode == "expected":
-        cur = state
-        a = stay[cur]
-        keep = n_frames if (cur == last or a >= 1.0) else int(np.floor(a / (1.0 - a) + 0.5))
-        while len(out) < n_frames:
-            out.extend([cur] * min(keep, n_frames - len(out)))
-            if len(out) >= n_frames:
-                break
-            cur = min(cur + 1, last)
-            a = stay[cur]
-            if cur == last or a >= 1.0:
-                keep = n_frames
-            else:
-                keep = max(1, int(np.floor(1.0 / (1.0 - a) + 0.5)))
+        # one np.repeat of the nodes state..last by their durations (a loop over frames cost
+        # more than the rest of a fallback response)
+        a = library.stay_prob[state:, m]
+        with np.errstate(divide="ignore"):
+            keep = np.maximum(1.0, np.floor(1.0 / (1.0 - a) + 0.5))
+            if len(a):
+                keep[0] = np.floor(a[0] / (1.0 - a[0]) + 0.5)
+        keep[(a >= 1.0) | (np.arange(state, s_count) == last)] = n_frames
+        keep = np.minimum(keep, n_frames).astype(np.intp)
+        states = np.repeat(np.arange(state, s_count, dtype=np.intp), keep)[:n_frames]
+        return states, library.means[m][states]
     else:
         raise ValueError(f"mode must be one of {SYNTH_MODES}, got {mode!r}")
     states = np.asarray(out, dtype=np.intp).reshape(n_frames)
