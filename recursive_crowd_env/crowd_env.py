@@ -216,7 +216,7 @@ class CrowdParallelEnv(ParallelEnv):
         self._phase = np.zeros(n)
         self._collisions = np.zeros(n, dtype=int)
         self._goal_reached = np.zeros(n, dtype=bool)
-        self._new_collisions: list[list[int]] = [[] for _ in range(n)]
+        self._new_collisions: dict[int, list[int]] = {}  # walker -> those it hit this step
         # What _select_targets hands out when no walker sees another, made once per episode;
         # read-only, as everything replaces these arrays instead of writing into them.
         self._no_targets = (np.full(n, -1), np.full(n, np.inf), np.zeros(n, dtype=bool),
@@ -252,27 +252,36 @@ class CrowdParallelEnv(ParallelEnv):
                 i, j, dist = i[visible], j[visible], dist[visible]
         if not i.size:
             self._directed = (i, j, dist)
+            self._seen = np.zeros((0, 3))
             (self._targets, self._target_times, self._has_target, self._neck,
              self._target_trunk) = self._no_targets
             return
-        # Both directions of every pair in range, sorted by walker then neighbour: what
-        # the targets, the extended observation and the infos' neighbours all read.
+        # Both directions of every pair in range, sorted by walker then neighbour (keys
+        # ascending): what the targets, the extended observation and the infos' neighbours
+        # all read.
+        n = len(self.possible_agents)
         src, dst = np.concatenate([i, j]), np.concatenate([j, i])
-        order = np.lexsort((dst, src))
-        self._directed = (src[order], dst[order], np.concatenate([dist, dist])[order])
+        keys = src * n + dst
+        order = np.argsort(keys)
+        keys, src, dst = keys[order], src[order], dst[order]
+        self._directed = (src, dst, np.concatenate([dist, dist])[order])
         self._targets, self._target_times = select_targets_from_pairs(
-            len(self.possible_agents), *self._directed, ph.positions, ph.velocities,
-            C.COLLISION_DISTANCE, self.config["target_horizon"])
-        # Each walker's target in its trunk frame (state_vector.partner_trunk; NO_PARTNER when
-        # it has none), which the trunk-frame observation holds, and its bearing, which the
-        # neck turns to (0 when none).
+            n, *self._directed, ph.positions, ph.velocities, C.COLLISION_DISTANCE,
+            self.config["target_horizon"])
+        # Every src as its dst sees it (state_vector.partner_trunk), which the infos'
+        # neighbour state vectors hold; among them each walker's target in its trunk frame,
+        # which the trunk-frame observation holds (NO_PARTNER when it has none), and its
+        # bearing, which the neck turns to (0 when none).
+        rot = ph.rotation.take(dst, axis=1)
+        offset = to_frame(ph.positions.take(src, axis=0) - ph.positions.take(dst, axis=0), rot)
+        rel = wrap_relative_heading(ph.headings[src] - ph.headings[dst])
+        self._seen = np.concatenate([offset, rel[:, None]], axis=1)
         has = self._has_target = self._targets >= 0
-        j = np.where(has, self._targets, self._arange)
-        offset = to_frame(ph.positions.take(j, axis=0) - ph.positions, ph.rotation)
-        rel = wrap_relative_heading(ph.headings[j] - ph.headings)
-        self._neck = np.where(has, np.arctan2(offset[:, 1], offset[:, 0]), 0.0)
-        self._target_trunk = np.where(has[:, None], np.concatenate([offset, rel[:, None]], axis=1),
-                                      NO_PARTNER)
+        # The pair (target, walker); a walker without one (target -1, so a negative key)
+        # picks row 0, masked below.
+        target = self._seen.take(np.searchsorted(keys, self._targets * n + self._arange), axis=0)
+        self._neck = np.where(has, np.arctan2(target[:, 1], target[:, 0]), self._no_targets[3])
+        self._target_trunk = np.where(has[:, None], target, self._no_targets[4])
 
     def _sparse(self) -> bool:
         """Whether the extended observation is built from the sensing pairs (linear time) rather
@@ -370,13 +379,9 @@ class CrowdParallelEnv(ParallelEnv):
         src, dst, _ = self._directed
         neighbours: list[dict[str, dict[str, Any]]]
         if src.size:
-            # The state vector of the neighbour with the walker as its partner:
-            # state_vector.partner_trunk of src seen from dst.
-            offset = to_frame(ph.positions.take(src, axis=0) - ph.positions.take(dst, axis=0),
-                              ph.rotation.take(dst, axis=1))
-            rel = wrap_relative_heading(ph.headings[src] - ph.headings[dst])
+            # The state vector of the neighbour with the walker as its partner.
             rows = block.take(dst, axis=0)
-            vectors = np.concatenate([rows[:, 4:27], offset, rel[:, None]], axis=1)
+            vectors = np.concatenate([rows[:, 4:27], self._seen], axis=1)
             # Slicing each row is cheaper than making a list per column.
             entries = [
                 {"position": r[0:2], "heading": h, "velocity": r[2:4], "yaw_rate": w,
@@ -392,19 +397,18 @@ class CrowdParallelEnv(ParallelEnv):
         else:
             neighbours = [{} for _ in range(live.size)]
 
-        def pick(x):
-            return (x if every else x[live]).tolist()
-
-        if not every:
+        columns = (wrapped, ph.yaw_rates, self._speeds, self._dist_goal, self._goal_reached,
+                   self._collisions, self._targets, self._target_times)
+        if every:
+            columns = [x.tolist() for x in columns]
+        else:
+            columns = [x[live].tolist() for x in columns]
             block = block.take(live, axis=0)
         step, time = self.num_steps, self.num_steps * self.dt
         new_collisions = self._new_collisions
         infos = {}
         for (a, k, r, h, w, speed, dist_goal, reached, collisions, tgt, t_hit, nb) in zip(
-                self.agents, live.tolist(), block, pick(wrapped), pick(ph.yaw_rates),
-                pick(self._speeds), pick(self._dist_goal), pick(self._goal_reached),
-                pick(self._collisions), pick(self._targets), pick(self._target_times),
-                neighbours, strict=True):
+                self.agents, live.tolist(), block, *columns, neighbours, strict=True):
             infos[a] = {
                 "position": r[0:2],
                 "heading": h,
@@ -418,8 +422,7 @@ class CrowdParallelEnv(ParallelEnv):
                 "distance_to_goal": dist_goal,
                 "goal_reached": reached,
                 "collisions": collisions,
-                "new_collisions": [names[c] for c in new_collisions[k]] if new_collisions[k]
-                else [],
+                "new_collisions": [names[c] for c in new_collisions.get(k, ())],
                 "target": names[tgt] if tgt >= 0 else None,
                 "has_target": tgt >= 0,
                 "target_collision_time": t_hit,
@@ -432,17 +435,22 @@ class CrowdParallelEnv(ParallelEnv):
     def _parse_actions(self, actions) -> np.ndarray:
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict agent -> array, got {type(actions).__name__}")
-        commands = np.zeros((len(self.possible_agents), 3))
+        n = len(self.possible_agents)
         if actions.keys() <= self._index.keys():
             try:
                 arr = np.array([actions[a] for a in self.agents], dtype=float)
             except (KeyError, TypeError, ValueError):
                 arr = None
-            if arr is not None and arr.shape == (len(self.agents), 3) and np.isfinite(arr).all():
-                if arr.shape[0] == commands.shape[0]:
+            # A finite sum means finite entries (a false alarm on overflow only takes the slow
+            # path below, which finds the same), at a fraction of the cost of isfinite().all().
+            if arr is not None and arr.shape == (len(self.agents), 3) and math.isfinite(
+                    np.add.reduce(arr, axis=None)):
+                if arr.shape[0] == n:
                     return arr
+                commands = np.zeros((n, 3))
                 commands[self._physics.live] = arr
                 return commands
+        commands = np.zeros((n, 3))
         # Something is wrong (or there is no live agent): find the first problem, one by one.
         for name in actions:
             if name not in self._index:
@@ -477,10 +485,10 @@ class CrowdParallelEnv(ParallelEnv):
         prev_dist = self._dist_goal
         contacts = ph.step(commands)
         self.num_steps += 1
-        self._new_collisions = [[] for _ in range(n)]
+        self._new_collisions = new_collisions = {}
         for i, j in contacts:
-            self._new_collisions[i].append(j)
-            self._new_collisions[j].append(i)
+            new_collisions.setdefault(i, []).append(j)
+            new_collisions.setdefault(j, []).append(i)
             self._collisions[i] += 1
             self._collisions[j] += 1
 

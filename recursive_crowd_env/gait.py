@@ -101,7 +101,7 @@ def gait_step(phase, trunk_velocity, lateral_accel, neck_yaw, dt):
     phase = np.asarray(phase, dtype=float)
     v = np.asarray(trunk_velocity, dtype=float).reshape(-1, 3)
     speed = np.hypot(v[:, 0], v[:, 1])
-    new_phase = np.mod(phase + 2.0 * np.pi * stride_frequency(speed) * dt, 2.0 * np.pi)
+    new_phase = np.mod(phase + 2.0 * np.pi * stride_frequency(speed) * dt, _TWO_PI)
     return new_phase, _joint_angles(new_phase.reshape(-1), v, speed, lateral_accel, neck_yaw)
 
 
@@ -124,7 +124,7 @@ def joint_angles(phase, trunk_velocity, lateral_accel, neck_yaw):
 #   shoulder flexion   15 a cos            elbow flexion        20 + 12.5 a (1 - cos)
 #   trunk forward lean, neck pitch, shoulder abduction: 3 a
 # (hips, knees and ankles at their own leg's phase, shoulders and elbows at the other leg's).
-# The lateral lean and the neck, which are clipped, are set apart.
+# The lateral lean and the neck are set apart, then clipped.
 _LEGS = np.array([-0.0, np.pi] * 3)                  # L, R, L, R, L, R plus
 _SHIFT = np.array([-0.0, -0.0, -1.2, -1.2, 0.4, 0.4])  # these; f = [cos of them, sin of them, 1]
 _COS_L, _COS_R, _COS_L_KNEE, _COS_R_KNEE = 0, 1, 2, 3
@@ -157,6 +157,13 @@ _TABLE = np.array([
 _BASE, _GAIN, _OFFSET, _SLOPE = _TABLE[:, :4].T.copy()
 _F = _TABLE[:, 4].astype(np.intp)
 _TILED: dict[int, tuple[np.ndarray, ...]] = {}
+# The clipped joints' bounds (no bound on the others: max(x, -inf) is x).
+_LOW, _HIGH = np.full(N_JOINTS, -np.inf), np.full(N_JOINTS, np.inf)
+_LOW[[0, 4]], _HIGH[[0, 4]] = (-_MAX_LEAN, -_MAX_NECK), (_MAX_LEAN, _MAX_NECK)
+# The scalars of the step as 0-d float64 arrays: numpy converts a Python float operand anew on
+# every call, which on a few walkers costs half as much again as the operation.
+_REFERENCE_SPEED, _AMPLITUDE_CAP, _GRAVITY, _TWO_PI = (
+    np.array(x) for x in (REFERENCE_SPEED, _MAX_AMPLITUDE, GRAVITY, 2.0 * np.pi))
 
 
 def _tiled(n: int) -> tuple[np.ndarray, ...]:
@@ -166,8 +173,8 @@ def _tiled(n: int) -> tuple[np.ndarray, ...]:
     if tiles is None:
         if len(_TILED) > 64:
             _TILED.clear()
-        tiles = tuple(np.tile(c, (n, 1)) for c in (_SHIFT, _BASE, _OFFSET, _SLOPE)) + (
-            np.ones((n, 1)),)
+        tiles = tuple(np.tile(c, (n, 1)) for c in (_SHIFT, _BASE, _OFFSET, _SLOPE, _LOW, _HIGH)
+                      ) + (np.ones((n, 1)),)
         for t in tiles:
             t.flags.writeable = False
         _TILED[n] = tiles
@@ -179,16 +186,15 @@ def _joint_angles(phase, v, speed, lateral_accel, neck_yaw):
 
     One array expression for all joints instead of a few numpy calls per joint: a small crowd's
     step is mostly the fixed cost of numpy calls."""
-    shift, base, offset, slope, one = _tiled(phase.shape[0])
-    a = np.minimum(speed / REFERENCE_SPEED, _MAX_AMPLITUDE)
+    shift, base, offset, slope, low, high, one = _tiled(phase.shape[0])
+    a = np.minimum(speed / _REFERENCE_SPEED, _AMPLITUDE_CAP)
     lateral = np.asarray(lateral_accel, dtype=float).reshape(-1) + v[:, 0] * v[:, 2]
     angle = (phase[:, None] + _LEGS) + shift
     f = np.concatenate([np.cos(angle), np.sin(angle), one], axis=1).take(_F, axis=1)
     q = base + (a[:, None] * _GAIN) * (offset + slope * f)
-    q[:, 0] = np.minimum(np.maximum(np.arctan(lateral / GRAVITY), -_MAX_LEAN), _MAX_LEAN)
-    neck = np.asarray(neck_yaw, dtype=float).reshape(-1)
-    q[:, 4] = np.minimum(np.maximum(neck, -_MAX_NECK), _MAX_NECK)
-    return q
+    q[:, 0] = np.arctan(lateral / _GRAVITY)
+    q[:, 4] = np.asarray(neck_yaw, dtype=float).reshape(-1)
+    return np.minimum(np.maximum(q, low), high)
 
 
 def gait_sequence(trunk_velocities, lateral_accels, neck_yaws, dt, phase0=0.0):

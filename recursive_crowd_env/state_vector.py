@@ -32,14 +32,19 @@ a configuration that never leads to contact (unlike zeros, which would read as a
 ``infos[agent]["has_target"]`` is False then."""
 
 
+# 0-d float64 arrays rather than Python floats: numpy converts a Python float operand anew on
+# every call, which on a few walkers costs half as much again as the operation.
+_PI, _THREE_HALVES_PI, _TWO_PI = np.array(np.pi), np.array(1.5 * np.pi), np.array(2.0 * np.pi)
+
+
 def wrap_angle(angle):
     """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
+    return _PI - np.mod(_PI - np.asarray(angle, dtype=float), _TWO_PI)
 
 
 def wrap_relative_heading(angle):
     """Wrap to (-pi/2, 3pi/2], the range of relative headings in the state vector."""
-    return 1.5 * np.pi - np.mod(1.5 * np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
+    return _THREE_HALVES_PI - np.mod(_THREE_HALVES_PI - np.asarray(angle, dtype=float), _TWO_PI)
 
 
 def rotate_to_frame(vector, heading):
@@ -63,9 +68,10 @@ def heading_rotation(heading):
     ``[cos, sin, -sin, cos]``) and :func:`to_frame` (``[1]``: ``[cos, -sin, sin, cos]``): a
     crowd's cosines and sines, taken once per step and shared."""
     c, s = np.cos(heading), np.sin(heading)
-    ns = -s
-    return np.ascontiguousarray(np.array([c, s, ns, c, c, ns, s, c]).reshape(2, 4, -1)
-                                .transpose(0, 2, 1))
+    return np.array([c, s, -s]).take(_ROTATION, axis=0).transpose(0, 2, 1).copy()
+
+
+_ROTATION = np.array([[0, 1, 2, 0], [0, 2, 1, 0]])  # rows of [cos, sin, -sin] in each layout
 
 
 # x, x, y, y of each vector: times a rotation's rows, the two halves sum to the rotated vector.
