@@ -22,7 +22,7 @@ from .state_vector import (
     wrap_angle,
     wrap_relative_heading,
 )
-from .targets import select_targets_from_pairs
+from .targets import pair_collision_times, select_targets_from_pairs
 
 DEFAULTS: dict[str, Any] = {
     "scenario": "head_on",
@@ -261,13 +261,27 @@ class CrowdParallelEnv(ParallelEnv):
         # all read.
         n = len(self.possible_agents)
         src, dst = np.concatenate([i, j]), np.concatenate([j, i])
+        dist = np.concatenate([dist, dist])
         keys = src * n + dst
-        order = np.argsort(keys)
-        keys, src, dst = keys[order], src[order], dst[order]
-        self._directed = (src, dst, np.concatenate([dist, dist])[order])
-        self._targets, self._target_times = select_targets_from_pairs(
-            n, *self._directed, ph.positions, ph.velocities, C.COLLISION_DISTANCE,
-            self.config["target_horizon"])
+        # Pairs that share no walker (one pair always), the most common case in a small crowd:
+        # each walker then has just one other in range, its target under any rule, and the
+        # predicted collision time (the same floats both ways round) is needed once per pair.
+        disjoint = i.size == 1 or np.bincount(src).max() == 1
+        if disjoint:
+            t = pair_collision_times(ph.positions, ph.velocities, i, j, C.COLLISION_DISTANCE)
+            t = np.where(t <= self.config["target_horizon"], t, np.inf)
+            self._targets = self._no_targets[0].copy()
+            self._targets[src] = dst
+            self._target_times = self._no_targets[1].copy()
+            self._target_times[src] = np.concatenate([t, t])
+        if i.size > 1:  # (one pair: (i, j) then (j, i) is in order)
+            order = np.argsort(keys)
+            keys, src, dst, dist = keys[order], src[order], dst[order], dist[order]
+        self._directed = (src, dst, dist)
+        if not disjoint:
+            self._targets, self._target_times = select_targets_from_pairs(
+                n, src, dst, dist, ph.positions, ph.velocities, C.COLLISION_DISTANCE,
+                self.config["target_horizon"])
         # Every src as its dst sees it (state_vector.partner_trunk), which the infos'
         # neighbour state vectors hold; among them each walker's target in its trunk frame,
         # which the trunk-frame observation holds (NO_PARTNER when it has none), and its
@@ -422,7 +436,8 @@ class CrowdParallelEnv(ParallelEnv):
                 "distance_to_goal": dist_goal,
                 "goal_reached": reached,
                 "collisions": collisions,
-                "new_collisions": [names[c] for c in new_collisions.get(k, ())],
+                "new_collisions": [names[c] for c in new_collisions[k]]
+                if k in new_collisions else [],
                 "target": names[tgt] if tgt >= 0 else None,
                 "has_target": tgt >= 0,
                 "target_collision_time": t_hit,
