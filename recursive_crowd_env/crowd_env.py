@@ -310,7 +310,7 @@ class CrowdParallelEnv(ParallelEnv):
     def _partner_dims(self, idx: np.ndarray | None) -> np.ndarray:
         """The partner dims of the walkers ``idx`` (None: all of them)."""
         if self.config["partner_frame"] == "trunk":
-            return self._target_trunk if idx is None else self._target_trunk[idx]
+            return self._target_trunk if idx is None else self._target_trunk.take(idx, axis=0)
         ph = self._physics
         if idx is None:
             idx = self._arange
@@ -327,7 +327,8 @@ class CrowdParallelEnv(ParallelEnv):
         if idx.size == len(self.possible_agents):
             parts = [self._trunk, self._joints, self._partner_dims(None)]
         else:
-            parts = [self._trunk[idx], self._joints[idx], self._partner_dims(idx)]
+            parts = [self._trunk.take(idx, axis=0), self._joints.take(idx, axis=0),
+                     self._partner_dims(idx)]
         if self.config["observation"] == "extended":
             parts.extend(self._extended(idx))
         # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.
@@ -391,32 +392,26 @@ class CrowdParallelEnv(ParallelEnv):
         block = np.concatenate([ph.positions, ph.velocities, self._trunk, self._joints,
                                 self._starts, self._goals], axis=1)
         src, dst, _ = self._directed
-        neighbours: list[dict[str, dict[str, Any]]]
+        columns = [x.tolist() for x in (
+            wrapped, ph.yaw_rates, self._speeds, self._dist_goal, self._goal_reached,
+            self._collisions, self._targets, self._target_times)]
+        heading, yaw_rate, speed = columns[:3]
+        neighbours: list[dict[str, dict[str, Any]]] = [{} for _ in range(live.size)]
         if src.size:
             # The state vector of the neighbour with the walker as its partner.
             rows = block.take(dst, axis=0)
             vectors = np.concatenate([rows[:, 4:27], self._seen], axis=1)
-            # Slicing each row is cheaper than making a list per column.
-            entries = [
-                {"position": r[0:2], "heading": h, "velocity": r[2:4], "yaw_rate": w,
-                 "trunk_velocity": r[4:7], "joints": r[7:27], "start": r[27:29],
-                 "goal": r[29:31], "preferred_speed": u, "state_vector": x}
-                for r, h, w, u, x in zip(
-                    rows, wrapped[dst].tolist(), ph.yaw_rates[dst].tolist(),
-                    self._speeds[dst].tolist(), vectors, strict=True)]
-            neighbours = [{} for _ in range(live.size)]
             at = (src if every else np.searchsorted(live, src)).tolist()
-            for row, k, entry in zip(at, dst.tolist(), entries, strict=True):
-                neighbours[row][names[k]] = entry
-        else:
-            neighbours = [{} for _ in range(live.size)]
-
-        columns = (wrapped, ph.yaw_rates, self._speeds, self._dist_goal, self._goal_reached,
-                   self._collisions, self._targets, self._target_times)
-        if every:
-            columns = [x.tolist() for x in columns]
-        else:
-            columns = [x[live].tolist() for x in columns]
+            # Slicing each row is cheaper than making a list per column.
+            for row, k, r, x in zip(at, dst.tolist(), rows, vectors, strict=True):
+                neighbours[row][names[k]] = {
+                    "position": r[0:2], "heading": heading[k], "velocity": r[2:4],
+                    "yaw_rate": yaw_rate[k], "trunk_velocity": r[4:7], "joints": r[7:27],
+                    "start": r[27:29], "goal": r[29:31], "preferred_speed": speed[k],
+                    "state_vector": x}
+        if not every:
+            order = live.tolist()
+            columns = [[c[k] for k in order] for c in columns]
             block = block.take(live, axis=0)
         step, time = self.num_steps, self.num_steps * self.dt
         new_collisions = self._new_collisions

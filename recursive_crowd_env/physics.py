@@ -266,7 +266,8 @@ class CrowdPhysics:
                 self._native = None
                 nat = self._native_order()
             rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, nat["stride"])
-            rec = rec[nat["ours"]]
+            ours = nat["ours"]
+            rec = rec[ours] if isinstance(ours, slice) else rec.take(ours, axis=0)
             index = nat["index"]
             self.positions[index] = rec[:, nat["pos"]:nat["pos"] + 2]
             self.velocities[index] = rec[:, nat["vel"]:nat["vel"] + 2]
@@ -284,8 +285,10 @@ class CrowdPhysics:
         if self.use_batch:
             nat = self._native_order()
             rows, rec, ours = nat["rows"], nat["records"], nat["ours"]
-            rec[ours, nat["set_vel"]:nat["set_vel"] + 2] = velocity[rows]
-            rec[ours, nat["set_yaw"]] = yaw_rate[rows]
+            if not isinstance(rows, slice):  # take: a fast row gather
+                velocity, yaw_rate = velocity.take(rows, axis=0), yaw_rate[rows]
+            rec[ours, nat["set_vel"]:nat["set_vel"] + 2] = velocity
+            rec[ours, nat["set_yaw"]] = yaw_rate
             _batch.set_space_bodies(self.space, nat["set"], nat["set_buf"])
             return
         for i, v, w in zip(live.tolist(), velocity.tolist(), yaw_rate.tolist(), strict=False):
@@ -321,9 +324,9 @@ class CrowdPhysics:
                                                commands, self.dt, rotation=self._rotation)
             self._write(live, new_v, new_w)
         elif live.size:
-            new_v, new_w = command_to_velocity(None, self.velocities[live], self.yaw_rates[live],
-                                               commands[live], self.dt,
-                                               rotation=self._rotation[:, live])
+            new_v, new_w = command_to_velocity(
+                None, self.velocities.take(live, axis=0), self.yaw_rates[live],
+                commands.take(live, axis=0), self.dt, rotation=self._rotation.take(live, axis=1))
             self._write(live, new_v, new_w)
         self.space.step(self.dt)
         self._read(live)
