@@ -106,6 +106,15 @@ def _rates(make, n: int, repeats: int, min_time: float, seed: int, clock) -> lis
     return out
 
 
+def load_1min() -> float | None:
+    """The 1-minute load average (None where the platform has none): on a shared machine the
+    figures mean little without it."""
+    try:
+        return os.getloadavg()[0]
+    except (OSError, AttributeError):
+        return None
+
+
 def machine() -> dict[str, Any]:
     cpu = platform.processor() or platform.machine()
     try:
@@ -137,8 +146,10 @@ def run_perf(counts: Sequence[int] = COUNTS, growth: Sequence[int] = GROWTH, rep
     process (steadier on a shared machine), ``"wall"`` elapsed time. Returns ``{"machine",
     "settings", "rows": [{n, crowd_steps_per_s, mpe_steps_per_s, ratio_vs_mpe}], "growth":
     [{n, crowd_steps_per_s, step_ms, cost_vs_6}], "cost_100_over_6"}``; MPE figures are None
-    when ``mpe2`` is missing or ``mpe=False``.
+    when ``mpe2`` is missing or ``mpe=False``; ``"load_1min"`` is the 1-minute load average at
+    the start and at the end.
     """
+    load_start = load_1min()
     tick = CLOCKS[clock]
     crowd: dict[int, list[float]] = {}
     rows = []
@@ -163,7 +174,8 @@ def run_perf(counts: Sequence[int] = COUNTS, growth: Sequence[int] = GROWTH, rep
     return {"machine": machine(),
             "settings": {"repeats": repeats, "min_time_s": min_time, "seed": seed,
                          "scenario": "random", "statistic": "median", "clock": clock},
-            "rows": rows, "growth": curve, "cost_100_over_6": rate[6] / rate[100]}
+            "rows": rows, "growth": curve, "cost_100_over_6": rate[6] / rate[100],
+            "load_1min": {"start": load_start, "end": load_1min()}}
 
 
 def format_report(result: dict[str, Any]) -> str:
@@ -173,6 +185,9 @@ def format_report(result: dict[str, Any]) -> str:
              f"numpy {m['numpy']}, pymunk {m['pymunk']}, mpe2 {m['mpe2']}",
              f"median of {st['repeats']} runs of >= {st['min_time_s']} s ({st['clock']} time), "
              f"random actions, scenario {st['scenario']!r}",
+             "1-minute load average: " + " -> ".join(
+                 "n/a" if x is None else f"{x:.2f}"
+                 for x in result.get("load_1min", {}).values()),
              "", "| agents | crowd steps/s | MPE simple_spread steps/s | crowd / MPE |",
              "|---:|---:|---:|---:|"]
     for r in result["rows"]:

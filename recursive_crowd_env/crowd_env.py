@@ -46,6 +46,7 @@ DEFAULTS: dict[str, Any] = {
 
 _OBS_VELOCITY_BOUND = np.array([3.0, 3.0, 6.0])
 _OBS_PARTNER_BOUND = 50.0
+_SWAP = np.array([1, 0])
 
 
 def _check_config(kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -291,6 +292,14 @@ class CrowdParallelEnv(ParallelEnv):
         rel = wrap_relative_heading(ph.headings[src] - ph.headings[dst])
         self._seen = np.concatenate([offset, rel[:, None]], axis=1)
         has = self._has_target = self._targets >= 0
+        if i.size == 1:  # each walker's target is the other one: rows (j, i) and (i, j)
+            # (A copy, not seen[::-1]: numpy's arctan2 rounds differently on negative strides.)
+            target = self._seen.take(_SWAP, axis=0)
+            self._neck = self._no_targets[3].copy()
+            self._neck[src] = np.arctan2(target[:, 1], target[:, 0])
+            self._target_trunk = self._no_targets[4].copy()
+            self._target_trunk[src] = target
+            return
         # The pair (target, walker); a walker without one (target -1, so a negative key)
         # picks row 0, masked below.
         target = self._seen.take(np.searchsorted(keys, self._targets * n + self._arange), axis=0)

@@ -133,11 +133,11 @@ _ONE = 12
 _Z = -0.0
 _TABLE = np.array([
     # base      gain      offset    slope     f
-    [_Z,        1.0,      _Z,       1.0,      _ONE],          # trunk_lean_lateral (set apart)
+    [_Z,        1.0,      _Z,       1.0,      _ONE],          # trunk_lean_lateral (apart)
     [_Z,        _D(3.0),  _Z,       1.0,      _ONE],          # trunk_lean_forward
     [_Z,        -_D(4.0), _Z,       1.0,      _COS_L],        # trunk_rotation
     [_Z,        _D(4.0),  _Z,       1.0,      _COS_L],        # pelvis_rotation
-    [_Z,        1.0,      _Z,       1.0,      _ONE],          # neck_yaw (set apart)
+    [_Z,        1.0,      _Z,       1.0,      _ONE],          # neck_yaw (apart)
     [_Z,        _D(3.0),  _Z,       1.0,      _ONE],          # neck_pitch
     [_Z,        1.0,      _D(10.0), _D(20.0), _COS_L],        # left_hip_flexion
     [_Z,        _D(4.0),  _Z,       1.0,      _SIN_L],        # left_hip_abduction
@@ -156,7 +156,6 @@ _TABLE = np.array([
 ])
 _BASE, _GAIN, _OFFSET, _SLOPE = _TABLE[:, :4].T.copy()
 _F = _TABLE[:, 4].astype(np.intp)
-_TILED: dict[int, tuple[np.ndarray, ...]] = {}
 # The clipped joints' bounds (no bound on the others: max(x, -inf) is x).
 _LOW, _HIGH = np.full(N_JOINTS, -np.inf), np.full(N_JOINTS, np.inf)
 _LOW[[0, 4]], _HIGH[[0, 4]] = (-_MAX_LEAN, -_MAX_NECK), (_MAX_LEAN, _MAX_NECK)
@@ -164,6 +163,7 @@ _LOW[[0, 4]], _HIGH[[0, 4]] = (-_MAX_LEAN, -_MAX_NECK), (_MAX_LEAN, _MAX_NECK)
 # every call, which on a few walkers costs half as much again as the operation.
 _REFERENCE_SPEED, _AMPLITUDE_CAP, _GRAVITY, _TWO_PI = (
     np.array(x) for x in (REFERENCE_SPEED, _MAX_AMPLITUDE, GRAVITY, 2.0 * np.pi))
+_TILED: dict[int, tuple[np.ndarray, ...]] = {}
 
 
 def _tiled(n: int) -> tuple[np.ndarray, ...]:

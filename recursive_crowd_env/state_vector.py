@@ -63,6 +63,10 @@ def rotate_to_world(vector, heading):
                      s * vector[..., 0] + c * vector[..., 1]], axis=-1)
 
 
+_ROTATION = np.array([[0, 1, 2, 0], [0, 2, 1, 0]])  # [cos, sin, -sin] picked for each layout
+_XXYY = np.array([0, 0, 1, 1])  # x, x, y, y: times a layout's row, the halves sum to the result
+
+
 def heading_rotation(heading):
     """(2, N, 4) the rotations of headings (N,) rad for :func:`to_world` (``[0]``: rows
     ``[cos, sin, -sin, cos]``) and :func:`to_frame` (``[1]``: ``[cos, -sin, sin, cos]``): a
@@ -71,19 +75,12 @@ def heading_rotation(heading):
     return np.array([c, s, -s]).take(_ROTATION, axis=0).transpose(0, 2, 1).copy()
 
 
-_ROTATION = np.array([[0, 1, 2, 0], [0, 2, 1, 0]])  # rows of [cos, sin, -sin] in each layout
-
-
-# x, x, y, y of each vector: times a rotation's rows, the two halves sum to the rotated vector.
-_XXYY = np.array([0, 0, 1, 1])
-
-
 def to_frame(vector, rotation):
     """:func:`rotate_to_frame` of (N, 2) vectors with a :func:`heading_rotation` (2, N, 4).
 
     ``[x cos + y sin, x (-sin) + y cos]``: element by element the products and sums of
-    :func:`rotate_to_frame`, so the results are the same to the bit (in two numpy calls fewer,
-    and without broadcasting, which costs more than the arithmetic on arrays this small)."""
+    :func:`rotate_to_frame`, so the results are the same to the bit, in three numpy calls
+    without broadcasting (which, on arrays this small, costs more than the arithmetic)."""
     p = vector.take(_XXYY, axis=1) * rotation[1]
     return p[:, :2] + p[:, 2:]
 
