@@ -133,8 +133,9 @@ class RecursiveReasoner:
                                              response.plan[:self.horizon])
         return positions, headings, response.primitive
 
-    def respond(self, walker: View, other: View, level: int) -> Response:
-        """What ``walker`` does at ``level`` >= 1 about ``other``."""
+    def respond(self, walker: View, other: View, level: int, side: int | None = None) -> Response:
+        """What ``walker`` does at ``level`` >= 1 about ``other``; ``side`` (+1 left, -1
+        right), the side a response already under way steps to, is kept where it can be."""
         from .primitives.kernels import recognise, viterbi_many
 
         partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1)
@@ -145,23 +146,24 @@ class RecursiveReasoner:
         best, loglik = found.primitive, found.loglik
         plan = self._plan(best, int(found.states[n_observed - 1]))
         gap = self._gap(walker.window, plan, partner_pos)
-        if gap < self.clearance and self.candidates > 1:
-            # The recognised response does not clear the partner's predicted path: take the
-            # most likely primitive among the next best whose plan does (or, if none does,
-            # the one that keeps farthest away). The paper's argmax replays a primitive at the
-            # timing of its demonstration, which in a crossing often means braking too late.
-            # Ranked by Viterbi score, which recognition has computed for every primitive.
+        turns = side is not None and self._side(walker.window, plan) not in (side, 0)
+        if (gap < self.clearance or turns) and self.candidates > 1:
+            # The recognised response does not clear the partner's predicted path (or steps to
+            # the other side than the response under way): choose among it and the next best
+            # primitives, by Viterbi score, which recognition has computed for every one. The
+            # paper's argmax replays a primitive at the timing of its demonstration, which in
+            # a crossing often means braking too late.
             scores = found.viterbi_scores
             ranked = [m for m in np.argsort(-scores, kind="stable")[:self.candidates].tolist()
                       if m != best]
             paths = viterbi_many(self.library, ranked, x, mask=mask, start="uniform")
-            plans = np.stack([self._plan(m, int(states[n_observed - 1]))
-                              for m, (_, states) in zip(ranked, paths, strict=True)])
+            plans = np.stack([plan] + [self._plan(m, int(states[n_observed - 1]))
+                                       for m, (_, states) in zip(ranked, paths, strict=True)])
             gaps = self._gap(walker.window, plans, partner_pos)
-            clear = np.flatnonzero(gaps >= self.clearance)
-            k = int(clear[0]) if clear.size else int(np.argmax(gaps))
-            if gaps[k] > gap:
-                best, loglik, plan, gap = ranked[k], float(scores[ranked[k]]), plans[k], gaps[k]
+            k = self._choose(gaps, self._side(walker.window, plans), side)
+            if k > 0:
+                m = ranked[k - 1]
+                best, loglik, plan, gap = m, float(scores[m]), plans[k], gaps[k]
         return Response(plan=plan, primitive=best, loglik=loglik, partner_path=partner_pos,
                         partner_primitive=partner_primitive)
 
@@ -173,6 +175,42 @@ class RecursiveReasoner:
         _, outputs = synthesize(self.library, m, state, self.horizon, rng=self.rng,
                                 mode=self.synthesis)
         return outputs[:, 0:3].copy()
+
+    def _choose(self, gaps, sides, side) -> int:
+        """Index of the plan to follow among candidates (index 0 the recognised one, then by
+        rank) with predicted ``gaps`` (m) and ``sides``.
+
+        The side chosen (``side``: the response under way's when reconsidering it, else the
+        recognised plan's) is kept where a plan on it, or one that does not step aside, keeps
+        clear, and even where it only avoids contact: two walkers that have each stepped to
+        their own side pass, and one switching is how they meet again. Where nothing on that
+        side avoids contact, a walker reconsidering a step to its right holds it and one
+        stepping left may switch (passing on the right, the convention that breaks the tie of
+        two walkers who stepped to the same side of the corridor); otherwise the most likely
+        plan that clears, else the one that keeps farthest away.
+        """
+        reconsidering = side is not None
+        if side is None:
+            side = int(sides[0])
+        same = (sides == side) | (sides == 0)
+        ok = gaps >= self.clearance
+        if np.any(ok & same):
+            return int(np.argmax(ok & same))
+        on_side = np.where(same, gaps, -np.inf)
+        if np.any(same) and (on_side.max() >= COLLISION_DISTANCE
+                             or (reconsidering and side < 0)):
+            return int(np.argmax(on_side))
+        if np.any(ok):
+            return int(np.argmax(ok))
+        return int(np.argmax(gaps))
+
+    @staticmethod
+    def _side(window: Window, plan: np.ndarray, step_aside: float = 0.1):
+        """+1 (left), -1 (right) or 0: where ``plan`` (H, 3) or plans (K, H, 3) take the
+        walker sideways of its current heading by the plan's end (0 below ``step_aside`` m)."""
+        own, _ = integrate_plan(np.zeros(2), 0.0, plan)
+        lateral = own[..., -1, 1]
+        return np.where(np.abs(lateral) < step_aside, 0, np.sign(lateral)).astype(int)
 
     @staticmethod
     def _gap(window: Window, plan: np.ndarray, partner_path: np.ndarray):
@@ -261,9 +299,13 @@ class RecursiveLevelPolicy(BasePolicy):
         clearance: centre-to-centre distance (m) a plan must keep from the target's predicted
             path to count as clear.
 
-    A committed response is also reconsidered when the level to act at changes (an estimating
-    walker that sees its target respond), so that the paper's "A yields, B sees it and keeps
-    straight" can happen inside one encounter.
+        give_way_rule: in a crossing, let a rise of the level to act at (an estimating walker
+            that sees its target respond) end a commitment: at once when the target comes from
+            the left, after ``give_way_patience`` s when from the right (see
+            :meth:`_escalates`); this is how the paper's "A yields, B sees it and keeps
+            straight" happens inside one encounter. A reconsidered response otherwise keeps
+            its level.
+        give_way_patience: s, see ``give_way_rule``.
     """
 
     def __init__(self, level: int = 1, library=None, window: int = 100, horizon: int = 150,
@@ -271,7 +313,8 @@ class RecursiveLevelPolicy(BasePolicy):
                  commitment: float = 1.5, recognition_dims="velocity_partner",
                  variance_floor=None, synthesis: str = "expected",
                  safety_distance: float = COLLISION_DISTANCE, reconsider_time: float = 0.5,
-                 candidates: int = 8, clearance: float = COLLISION_DISTANCE + 0.1):
+                 candidates: int = 8, clearance: float = COLLISION_DISTANCE + 0.1,
+                 give_way_rule: bool = True, give_way_patience: float = 0.5):
         super().__init__()
         if isinstance(level, bool) or int(level) != level or not 0 <= level <= 4:
             raise ValueError(f"level must be an integer in 0..4, got {level!r}")
@@ -289,6 +332,8 @@ class RecursiveLevelPolicy(BasePolicy):
         self.commitment = float(commitment)
         self.safety_distance = float(safety_distance)
         self.reconsider_time = float(reconsider_time)
+        self.give_way_rule = bool(give_way_rule)
+        self.give_way_patience = float(give_way_patience)
         self._options = dict(predictor=predictor, recognition_dims=recognition_dims,
                              synthesis=synthesis, candidates=candidates, clearance=clearance)
         self._library = library
@@ -320,6 +365,7 @@ class RecursiveLevelPolicy(BasePolicy):
         self.anchors: dict[str, np.ndarray] = {}
         self.committed_until = -1
         self.acting_level = self.level
+        self._raised_since: int | None = None
 
     # -- acting --------------------------------------------------------------------------
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
@@ -338,6 +384,39 @@ class RecursiveLevelPolicy(BasePolicy):
                 return self.plan[k].astype(np.float32)
             self.plan = None
         return goal_velocity(info)
+
+    def _crossing_angle(self, target: str) -> float:
+        """Angle (rad, in (-pi, pi]) from this walker's direction to its goal to ``target``'s.
+
+        Directions towards the goals, not headings: by the time a tie shows, two walkers
+        stepping behind each other have turned towards each other."""
+        me, other = self.memory.tracks[SELF], self.memory.tracks[target]
+        _, mine = reference_line(me.positions[me.count - 1], me.goal)
+        _, theirs = reference_line(other.positions[other.count - 1], other.goal)
+        return float(np.angle(np.exp(1j * (float(theirs) - float(mine)))))
+
+    def _escalates(self, target: str, info: dict, step: int) -> bool:
+        """Whether a committed response to ``target`` gives way to a new decision at a higher
+        level, with ``give_way_rule``: in a crossing (paths 30-150 deg apart), once the level
+        to act at has risen (an estimating walker that sees its target respond), at once if
+        the target comes from the left and after ``give_way_patience`` s of the target still
+        responding if it comes from the right.
+
+        Two walkers crossing that each see the other give way at the same moment would both
+        go on, or both keep giving way, and meet; giving way to the right breaks the tie (the
+        rule is antisymmetric in a crossing), and the patience lets a walker go on past one
+        that keeps giving way whatever it sees. Head-on, where the rule says nothing, the
+        commitment holds.
+        """
+        if not self.give_way_rule or self.level_for(target, info) <= self.acting_level:
+            self._raised_since = None
+            return False
+        angle = self._crossing_angle(target)
+        if not np.deg2rad(30) < abs(angle) < np.deg2rad(150):
+            return False
+        if self._raised_since is None:
+            self._raised_since = step
+        return angle < 0 or step - self._raised_since >= round(self.give_way_patience / DT)
 
     def level_for(self, target: str, info: dict) -> int:
         """The level to act at against ``target`` (fixed here; estimated by a subclass)."""
@@ -413,7 +492,7 @@ class RecursiveLevelPolicy(BasePolicy):
             return
         if target == self.target and step < self.committed_until \
                 and not t_hit < self.reconsider_time \
-                and self.level_for(target, info) == self.acting_level:
+                and not self._escalates(target, info, step):
             # The plan is kept, but what the walker now thinks of its target is still news.
             fields = self._estimate_fields(target)
             if self.explanation is not None and any(
@@ -426,15 +505,26 @@ class RecursiveLevelPolicy(BasePolicy):
             other = self.memory.tracks[target]
             self.anchors = {SELF: me.positions[me.count - 1].copy(),
                             target: other.positions[other.count - 1].copy()}
+        # A response reconsidered before its commitment ends keeps its level: two estimating
+        # walkers that each see the other yield would otherwise both turn straight at once.
+        reconsidering = target == self.target and step < self.committed_until
         self.target = target
         level = self.level_for(target, info)
+        if reconsidering and not self._escalates(target, info, step):
+            level = self.acting_level
+        self._raised_since = None
         self.acting_level = level
         if level == 0:
             self.plan = None
             self.explanation = {"level": 0, "target": target, "collision_time": round(t_hit, 3),
                                 **self._estimate_fields(target)}
             return
-        response = self.reasoner.respond(self.view(SELF), self.view(target), level)
+        # Reconsidering a response under way: keep stepping to the side it chose, so that
+        # two walkers that chose their sides do not both switch and meet again.
+        side = None
+        if target == self.target and self.plan is not None:
+            side = int(self.reasoner._side(None, self.plan)) or None
+        response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side)
         self.plan = response.plan
         self.plan_step = step
         self.committed_until = step + int(round(self.commitment / DT))

@@ -167,19 +167,21 @@ def test_paper_case1_level1_walker_passes_behind_the_crosser_and_avoids_both():
 
 def test_fallback_response_never_keeps_closer_than_the_recognised_primitive():
     # The reasoner falls back on the next-best primitives only to clear the partner's
-    # predicted path: whatever it picks keeps at least as far away as the paper's argmax.
+    # predicted path: whatever it picks for a new response keeps at least as far away as the
+    # paper's argmax (reconsidering a response under way, it may prefer keeping its side).
     policy = RecursiveLevelPolicy(1)
     argmax = RecursiveLevelPolicy(1, candidates=1)
     argmax.reset(0)
     gaps = []
     respond = policy.reasoner.respond
 
-    def checked(walker, other, level):
-        chosen = respond(walker, other, level)
-        plain = argmax.reasoner.respond(walker, other, level)
-        gap = policy.reasoner._gap(walker.window, chosen.plan, chosen.partner_path)
-        plain_gap = argmax.reasoner._gap(walker.window, plain.plan, plain.partner_path)
-        gaps.append((gap, plain_gap, chosen.primitive != plain.primitive))
+    def checked(walker, other, level, side=None):
+        chosen = respond(walker, other, level, side=side)
+        if side is None:
+            plain = argmax.reasoner.respond(walker, other, level)
+            gap = policy.reasoner._gap(walker.window, chosen.plan, chosen.partner_path)
+            plain_gap = argmax.reasoner._gap(walker.window, plain.plan, plain.partner_path)
+            gaps.append((gap, plain_gap, chosen.primitive != plain.primitive))
         return chosen
 
     policy.reasoner.respond = checked
@@ -190,3 +192,61 @@ def test_fallback_response_never_keeps_closer_than_the_recognised_primitive():
     assert gaps
     assert all(gap >= plain - 1e-12 for gap, plain, _ in gaps)
     assert any(changed for _, _, changed in gaps), "crossings need a fallback now and then"
+
+
+def test_choose_keeps_the_side_and_passes_on_the_right():
+    policy = RecursiveLevelPolicy(1)
+    choose = policy.reasoner._choose
+    clear = policy.reasoner.clearance
+    # candidate 0 is the recognised plan (left, too close); 1 right and clear; 2 left, clear
+    gaps, sides = np.array([0.3, clear + 0.5, clear]), np.array([1, -1, 1])
+    assert choose(gaps, sides, None) == 2              # the most likely clear plan on its side
+    # nothing clears on the left, but a left plan still avoids contact: keep the side
+    gaps = np.array([0.3, clear + 0.5, 0.55])
+    assert choose(gaps, sides, None) == 2
+    # nothing on the left avoids contact: take the clear plan on the other side
+    gaps = np.array([0.3, clear + 0.5, 0.4])
+    assert choose(gaps, sides, None) == 1
+    # reconsidering a step to the right: it is held even if only a left plan clears
+    sides = np.array([-1, 1, -1])
+    gaps = np.array([0.3, clear + 0.5, 0.45])
+    assert choose(gaps, sides, -1) == 2
+    # ... and a step to the left may switch
+    assert choose(gaps, -sides, 1) == 1
+    # no side at all (slowing down) counts as keeping the side
+    assert choose(np.array([0.2, clear]), np.array([1, 0]), None) == 1
+
+
+def test_level1_walker_gives_way_to_a_straight_crosser():
+    clean = 0
+    for seed in range(5):
+        env = recursive_crowd_env.parallel_env(scenario="crossing")
+        record = run_episode(env, {"walker_0": RecursiveLevelPolicy(1),
+                                   "walker_1": make_policy("straight")}, seed=seed)
+        clean += not record.collisions
+    assert clean >= 4
+
+
+def test_give_way_rule_is_antisymmetric_in_a_crossing():
+    # Of two walkers crossing, exactly one sees the other come from its left (and may go on
+    # when both see the other give way); head-on, neither does.
+    for scenario, crossing in (("crossing", True), ("head_on", False)):
+        env = recursive_crowd_env.parallel_env(scenario=scenario)
+        policies = {a: RecursiveLevelPolicy(0) for a in env.possible_agents}
+        observations, infos = env.reset(seed=0)
+        for p in policies.values():
+            p.reset(0)
+        for _ in range(1000):
+            actions = {a: policies[a].act(observations[a], infos[a]) for a in env.agents}
+            if all(other in policies[a].memory.tracks for a in policies for other in policies
+                   if other != a):
+                break
+            observations, _, _, _, infos = env.step(actions)
+        else:
+            raise AssertionError(f"{scenario}: the walkers never saw each other")
+        a0 = policies["walker_0"]._crossing_angle("walker_1")
+        a1 = policies["walker_1"]._crossing_angle("walker_0")
+        in_crossing = [np.deg2rad(30) < abs(a) < np.deg2rad(150) for a in (a0, a1)]
+        assert in_crossing == [crossing, crossing]
+        if crossing:
+            assert np.sign(a0) == -np.sign(a1)
