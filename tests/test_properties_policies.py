@@ -5,8 +5,9 @@
   that the environment accepts, and publishes a JSON-serialisable explanation (or None).
 - ``forward_loglik``, ``viterbi_all`` and ``viterbi`` stay finite on windows far from every
   primitive, with random masks and lengths, on the shipped library and on a one-primitive
-  library (``library.subset([0])``); ``viterbi_all`` and ``viterbi`` also where the emissions
-  overflow (|x| up to 1.8e308: scores LOG_ZERO, valid state paths), on both kernel backends.
+  library (``library.subset([0])``); ``viterbi_all``, ``viterbi``, ``forward_loglik`` and
+  ``recognise`` also where the emissions overflow (|x| up to 1.8e308, even in a single frame:
+  scores LOG_ZERO, valid state paths), on both kernel backends.
 """
 
 from __future__ import annotations
@@ -143,8 +144,9 @@ def _valid_path(states, n_frames, n_states):
 def test_hmm_viterbi_finite_for_huge_finite_windows(libraries, which, backend):
     """Windows so far from every primitive that ``(x - mean)^2`` overflows (|x| > ~1.3e154:
     emissions -inf, or NaN near 1.8e308), or whose scores fall below LOG_ZERO (1e150): the
-    Viterbi scores are LOG_ZERO, as forward_loglik's are, and the state paths stay valid (they
-    used to step to state -1 through the LOG_ZERO padding in front of state 0)."""
+    Viterbi scores are LOG_ZERO, as forward_loglik's and recognise's are, and the state paths
+    stay valid (they used to step to state -1 through the LOG_ZERO padding in front of state
+    0)."""
     lib = libraries[which]
     rng = np.random.default_rng(7)
     windows = [np.full((n, lib.n_dims), value) for value in HUGE for n in (1, 2, 20)]
@@ -159,11 +161,14 @@ def test_hmm_viterbi_finite_for_huge_finite_windows(libraries, which, backend):
         for start in ("uniform", "first"):
             with np.errstate(all="ignore"):
                 v, last = K.viterbi_all(lib, x, start=start)
-                if n > 1:  # forward_loglik of one such frame: see the xfail below
-                    assert np.isfinite(K.forward_loglik(lib, x, start=start)).all()
+                f = K.forward_loglik(lib, x, start=start)
+                found = K.recognise(lib, x, start=start)
                 paths = [K.viterbi(lib, m, x, start=start) for m in (0, lib.n_primitives - 1)]
             assert np.isfinite(v).all(), (x[0, 0], n, start, v)
             assert (v == LOG_ZERO).all(), (x[0, 0], n, start, v)
+            assert (f == LOG_ZERO).all(), (x[0, 0], n, start, f)
+            assert found.primitive == 0 and found.loglik == found.viterbi == LOG_ZERO
+            _valid_path(found.states, n, lib.n_states)
             assert ((last >= 0) & (last < lib.n_states)).all()
             for logprob, path in paths:
                 assert logprob == LOG_ZERO, (x[0, 0], n, start, logprob)
@@ -190,26 +195,36 @@ def test_hmm_viterbi_unchanged_on_real_windows(libraries, backend):
         _valid_path(path, 100, lib.n_states)
 
 
-@pytest.mark.xfail(strict=True, reason="kernels: forward_loglik of a single frame whose "
-                   "emissions overflow (|x| >~ 1.3e154) is NaN (with no recursion step the "
-                   "LOG_ZERO padding never takes over), and recognise then returns a NaN "
-                   "log-likelihood or fails (argmax of an empty candidate set); on the numpy "
-                   "backend recognise's log-space forward (<= 16 candidates) is NaN on such "
-                   "windows of any length")
+_NUMBA = pytest.mark.skipif(not K._load_numba(), reason="numba is not installed")
+
+
 @pytest.mark.parametrize("backend, which, n_frames, value", [
     ("numpy", "default", 1, 1e160),
     ("numpy", "default", 1, 1.7e308),
-    pytest.param("numba", "default", 1, 1e160, marks=pytest.mark.skipif(
-        not K._load_numba(), reason="numba is not installed")),
-    pytest.param("numba", "default", 1, 1.7e308, marks=pytest.mark.skipif(
-        not K._load_numba(), reason="numba is not installed")),
+    pytest.param("numba", "default", 1, 1e160, marks=_NUMBA),
+    pytest.param("numba", "default", 1, 1.7e308, marks=_NUMBA),
     ("numpy", "one", 20, 1e160),
+    pytest.param("numba", "one", 20, 1e160, marks=_NUMBA),
+    ("numpy", "default", 1, 1e150),
+    ("numpy", "one", 1, -1.7e308),
 ], indirect=["backend"])
 def test_hmm_forward_and_recognise_finite_for_huge_windows(libraries, backend, which,
                                                            n_frames, value):
+    """forward_loglik of a single frame whose emissions overflow (|x| >~ 1.3e154) used to be
+    NaN (no recursion step, so the LOG_ZERO padding never took over) and recognise then
+    returned a NaN log-likelihood or failed (argmax of an empty candidate set near 1.8e308);
+    on the numpy backend recognise's log-space forward (<= 16 candidates) was NaN on such
+    windows of any length. Both are now floored at LOG_ZERO, like the Viterbi scores, and
+    recognise stays the argmax of forward_loglik (the first primitive among the ties)."""
     lib = libraries[which]
     x = np.full((n_frames, lib.n_dims), value)
     with np.errstate(all="ignore"):
         f = K.forward_loglik(lib, x)
         found = K.recognise(lib, x)
+        v, _ = K.viterbi_all(lib, x)
     assert np.isfinite(f).all() and np.isfinite(found.loglik)
+    assert (f == LOG_ZERO).all(), f
+    assert found.primitive == int(np.argmax(f)) == 0
+    assert found.loglik == found.viterbi == LOG_ZERO
+    np.testing.assert_array_equal(found.viterbi_scores, v)
+    _valid_path(found.states, n_frames, lib.n_states)

@@ -24,8 +24,11 @@ with log a_ii folded in (the last parameter row), because the band recursion the
 contiguous shift and no per-frame addition of log a_ii.
 
 Forward algorithm (``forward_loglik``): exact for any finite input, no underflow, no fallback
-path. Each state s carries a log reference ``delta_t[s]`` that follows the max-product
-(Viterbi) recursion, and a linear factor ``alpha_hat_t[s] = alpha_t[s] / exp(delta_t[s])``.
+path; like the Viterbi scores, its results are floored at ``LOG_ZERO`` (-1e300) once, after
+the recursion (a window whose ``x^2`` feature overflows, |x| above about 1.3e154, has -inf or
+NaN emissions, and its log-likelihood is reported as ``LOG_ZERO`` too). Each state s carries
+a log reference ``delta_t[s]`` that follows the max-product (Viterbi) recursion, and a linear
+factor ``alpha_hat_t[s] = alpha_t[s] / exp(delta_t[s])``.
 Because one of the two predecessors of s attains the max, the band recursion becomes
 ``alpha_hat_t[s] = (alpha_hat[s] + Q alpha_hat[s-1]) / max(1, Q)`` with
 ``Q = exp(advance - stay)``: reachable factors stay in [1, 2^t] (never subnormal, which numpy
@@ -497,6 +500,11 @@ def forward_loglik(library: PrimitiveLibrary, X, mask=None, start: str = "unifor
     ``X``: a (T, D) array (with ``mask``), an :class:`Emissions` or a list of them. Exact (see
     the module docstring), finite for any finite input however far from every model. An empty
     sequence gives 0.
+
+    As in :func:`viterbi_all`, a log-likelihood below ``LOG_ZERO`` (-1e300) is reported as
+    ``LOG_ZERO``, and so is one whose emissions overflowed to -inf or NaN (|x| above about
+    1.3e154, even in a single frame). The floor is applied to the results only, so it changes
+    nothing where they stay above -1e300 (every real input).
     """
     log_start, alpha0 = _start(library, start)
     if _is_emissions(X) or _nb() is None:
@@ -600,8 +608,16 @@ def _forward(blocks, n_frames: int, log_adv, log_stay, log_start, alpha0) -> np.
     delta = vt - log_stay
     reached = at > 0
     v = np.where(reached, np.log(np.where(reached, at, 1.0)) + delta, LOG_ZERO)
+    return _logsumexp_floor(v)
+
+
+def _logsumexp_floor(v: np.ndarray) -> np.ndarray:
+    """(M,) log sum_s exp(v[s]) of an (S, M) array, floored at LOG_ZERO: -inf and NaN (from
+    emissions that overflowed: every state of every primitive has them in such a frame, and
+    the true log-likelihood is far below -1e300) become LOG_ZERO, like values below it."""
     top = v.max(axis=0)
-    return top + np.log(np.exp(np.maximum(v - top, -700.0)).sum(axis=0))
+    out = top + np.log(np.exp(np.maximum(v - top, -700.0)).sum(axis=0))
+    return np.fmax(out, LOG_ZERO, out=out)
 
 
 def _forward_logspace(blocks, log_adv, log_stay, log_start) -> np.ndarray:
@@ -618,9 +634,7 @@ def _forward_logspace(blocks, log_adv, log_stay, log_start) -> np.ndarray:
         np.add(lbuf[:-1], log_adv, out=tmp)
         np.logaddexp(lt, tmp, out=lt)
         np.add(lt, frame, out=lt)
-    v = lt - log_stay
-    top = v.max(axis=0)
-    return top + np.log(np.exp(np.maximum(v - top, -700.0)).sum(axis=0))
+    return _logsumexp_floor(lt - log_stay)
 
 
 def viterbi_all(library: PrimitiveLibrary, X, mask=None, start: str = "uniform"):
@@ -632,9 +646,9 @@ def viterbi_all(library: PrimitiveLibrary, X, mask=None, start: str = "uniform")
     Finite for any finite input: a log-probability below ``LOG_ZERO`` (-1e300, the kernels'
     log 0) is reported as ``LOG_ZERO``, and so is one whose emissions overflowed to -inf or
     NaN (the ``x^2`` feature overflows for |x| above about 1.3e154). :func:`forward_loglik`
-    gives ``LOG_ZERO`` there too once the window has a few frames (its LOG_ZERO-padded
-    reference takes over). The floor is applied to the results only, never inside the
-    recursion, so it changes nothing where the scores stay above -1e300 (every real input).
+    and :func:`recognise` are floored the same way. The floor is applied to the results only,
+    never inside the recursion, so it changes nothing where the scores stay above -1e300
+    (every real input).
     """
     blocks = _blocks(library, X, mask)
     log_start, _ = _start(library, start)
@@ -704,7 +718,11 @@ def recognise(library: PrimitiveLibrary, X, mask=None, start: str = "uniform") -
     Gives what ``best = argmax(forward_loglik(...)); viterbi(library, best, ...)`` gives (the
     same primitive, the log-likelihood to rounding, the same path), computing the forward only
     for the primitives that can hold the maximum (see the module docstring). ``X`` as in
-    :func:`forward_loglik`; at least one frame.
+    :func:`forward_loglik`; at least one frame. ``loglik``, ``viterbi`` and
+    ``viterbi_scores`` are floored at ``LOG_ZERO`` as in :func:`forward_loglik` and
+    :func:`viterbi_all`: on a window whose emissions overflow, every primitive scores
+    ``LOG_ZERO`` and the first one is returned, as ``argmax(forward_loglik)`` gives (flooring
+    is monotone, so the candidate bound still holds).
     """
     log_start, alpha0 = _start(library, start)
     log_adv, log_stay = library.log_advance_rel, library.log_stay
@@ -730,6 +748,9 @@ def recognise(library: PrimitiveLibrary, X, mask=None, start: str = "uniform") -
 
         def candidate_blocks(cand):
             return [np.ascontiguousarray(b[:, :, cand]) for b in blocks]
+    # as viterbi_all: -inf / NaN (overflowed emissions; a NaN emptied the candidate set) and
+    # scores below LOG_ZERO become LOG_ZERO
+    vit = np.fmax(vit, LOG_ZERO, out=vit)
     top = float(vit.max())
     # forward_m <= vit_m + log_path_count and forward_best >= vit_best >= top; the margin
     # covers the rounding of both recursions (relative 1e-13 or less)
