@@ -23,9 +23,9 @@ from policies.primitives import kernels as K
 from policies.primitives import load_default_library
 from policies.recursive import floor_variances, scoring_floor
 
+from .conftest import BACKENDS
+
 ROOT = Path(__file__).resolve().parents[1]
-BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
-    not K._load_numba(), reason="numba is not installed"))]
 
 
 @pytest.fixture(scope="module")
@@ -36,14 +36,6 @@ def shipped():
 @pytest.fixture(scope="module")
 def floored(shipped):
     return floor_variances(shipped, scoring_floor())
-
-
-@pytest.fixture
-def backend(request):
-    saved = K._requested
-    K.set_backend(request.param)
-    yield request.param
-    K._requested = saved
 
 
 def window(lib, m, n, rng):

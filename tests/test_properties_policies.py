@@ -26,6 +26,8 @@ from policies.primitives.library import LOG_ZERO
 from policies.registry import make_policy
 from recursive_crowd_env import parallel_env
 
+from .conftest import BACKENDS
+
 REFERENCE = ["straight", "level:0", "level:1", "level:2", "level:3", "estimating",
              "estimating:bayes", "social_force", "orca"]
 
@@ -121,16 +123,6 @@ def test_hmm_kernels_stay_finite_far_from_every_primitive(libraries, which, n_fr
 
 
 HUGE = [1e150, 1e160, 1e200, 1.7e308, -1.7e308]
-BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
-    not K._load_numba(), reason="numba is not installed"))]
-
-
-@pytest.fixture
-def backend(request):
-    saved = K._requested
-    K.set_backend(request.param)
-    yield request.param
-    K._requested = saved
 
 
 def _valid_path(states, n_frames, n_states):
