@@ -287,7 +287,7 @@ class CrowdParallelEnv(ParallelEnv):
         # neighbour state vectors hold; among them each walker's target in its trunk frame,
         # which the trunk-frame observation holds (NO_PARTNER when it has none), and its
         # bearing, which the neck turns to (0 when none).
-        rot = ph.rotation.take(dst, axis=1)
+        rot = ph.rotation.take(dst, axis=0)
         offset = to_frame(ph.positions.take(src, axis=0) - ph.positions.take(dst, axis=0), rot)
         rel = wrap_relative_heading(ph.headings[src] - ph.headings[dst])
         self._seen = np.concatenate([offset, rel[:, None]], axis=1)

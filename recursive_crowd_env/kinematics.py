@@ -49,7 +49,7 @@ def command_to_velocity(heading, velocity, yaw_rate, command, dt=DT,
 
     The command is clipped to the action bounds first; the planar change is limited in norm,
     so a walker turns its velocity and brakes at the same bounded rate in every direction.
-    ``rotation``, the :func:`state_vector.heading_rotation` (2, N, 4) of ``heading``, may be
+    ``rotation``, the :func:`state_vector.heading_rotation` (N, 4) of ``heading``, may be
     passed instead of ``heading`` when it is at hand (as the physics has it every step).
     """
     # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.

@@ -179,8 +179,8 @@ class CrowdPhysics:
 
     @property
     def rotation(self) -> np.ndarray:
-        """(2, N, 4) the cosines and sines of :attr:`headings` as
-        :func:`state_vector.heading_rotation` arranges them for ``to_world`` and ``to_frame``."""
+        """(N, 4) ``[cos, -sin, sin, cos]`` of :attr:`headings`
+        (:func:`state_vector.heading_rotation`), for ``to_frame`` and ``to_world``."""
         return self._rotation
 
     def __getstate__(self):
@@ -326,7 +326,7 @@ class CrowdPhysics:
         elif live.size:
             new_v, new_w = command_to_velocity(
                 None, self.velocities.take(live, axis=0), self.yaw_rates[live],
-                commands.take(live, axis=0), self.dt, rotation=self._rotation.take(live, axis=1))
+                commands.take(live, axis=0), self.dt, rotation=self._rotation.take(live, axis=0))
             self._write(live, new_v, new_w)
         self.space.step(self.dt)
         self._read(live)

@@ -63,33 +63,33 @@ def rotate_to_world(vector, heading):
                      s * vector[..., 0] + c * vector[..., 1]], axis=-1)
 
 
-_ROTATION = np.array([[0, 1, 2, 0], [0, 2, 1, 0]])  # [cos, sin, -sin] picked for each layout
-_XXYY = np.array([0, 0, 1, 1])  # x, x, y, y: times a layout's row, the halves sum to the result
+_XXYY = np.array([0, 0, 1, 1])  # x, x, y, y of a vector: see to_frame
+_XYXY = np.array([0, 1, 0, 1])  # x, y, x, y: see to_world
 
 
 def heading_rotation(heading):
-    """(2, N, 4) the rotations of headings (N,) rad for :func:`to_world` (``[0]``: rows
-    ``[cos, sin, -sin, cos]``) and :func:`to_frame` (``[1]``: ``[cos, -sin, sin, cos]``): a
-    crowd's cosines and sines, taken once per step and shared."""
+    """(N, 4) ``[cos, -sin, sin, cos]`` of headings (N,) rad, for :func:`to_frame` and
+    :func:`to_world`: a crowd's cosines and sines, taken once per step and shared."""
     c, s = np.cos(heading), np.sin(heading)
-    return np.array([c, s, -s]).take(_ROTATION, axis=0).transpose(0, 2, 1).copy()
+    return np.array([c, -s, s, c]).T.copy()
 
 
 def to_frame(vector, rotation):
-    """:func:`rotate_to_frame` of (N, 2) vectors with a :func:`heading_rotation` (2, N, 4).
+    """:func:`rotate_to_frame` of (N, 2) vectors with :func:`heading_rotation` rows (N, 4).
 
-    ``[x cos + y sin, x (-sin) + y cos]``: element by element the products and sums of
-    :func:`rotate_to_frame`, so the results are the same to the bit, in three numpy calls
-    without broadcasting (which, on arrays this small, costs more than the arithmetic)."""
-    p = vector.take(_XXYY, axis=1) * rotation[1]
+    ``[x cos + y sin, x (-sin) + y cos]``, summing halves of ``[x, x, y, y] * rotation``:
+    element by element the products and sums of :func:`rotate_to_frame`, so the results are
+    the same to the bit, in three numpy calls without broadcasting (which, on arrays this
+    small, costs more than the arithmetic)."""
+    p = vector.take(_XXYY, axis=1) * rotation
     return p[:, :2] + p[:, 2:]
 
 
 def to_world(vector, rotation):
-    """:func:`rotate_to_world` of (N, 2) vectors with a :func:`heading_rotation` (2, N, 4):
-    ``[x cos + y (-sin), x sin + y cos]``."""
-    p = vector.take(_XXYY, axis=1) * rotation[0]
-    return p[:, :2] + p[:, 2:]
+    """:func:`rotate_to_world` of (N, 2) vectors with :func:`heading_rotation` rows (N, 4):
+    ``[x cos + y (-sin), x sin + y cos]``, summing pairs of ``[x, y, x, y] * rotation``."""
+    p = vector.take(_XYXY, axis=1) * rotation
+    return p[:, 0::2] + p[:, 1::2]
 
 
 def trunk_velocity(heading, velocity, yaw_rate):
