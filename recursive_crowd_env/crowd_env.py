@@ -263,7 +263,6 @@ class CrowdParallelEnv(ParallelEnv):
         n = len(self.possible_agents)
         src, dst = np.concatenate([i, j]), np.concatenate([j, i])
         dist = np.concatenate([dist, dist])
-        keys = src * n + dst
         # Pairs that share no walker (one pair always), the most common case in a small crowd:
         # each walker then has just one other in range, its target under any rule, and the
         # predicted collision time (the same floats both ways round) is needed once per pair.
@@ -274,8 +273,9 @@ class CrowdParallelEnv(ParallelEnv):
             self._targets = self._no_targets[0].copy()
             self._targets[src] = dst
             self._target_times = self._no_targets[1].copy()
-            self._target_times[src] = np.concatenate([t, t])
+            self._target_times[src] = t if i.size == 1 else np.concatenate([t, t])
         if i.size > 1:  # (one pair: (i, j) then (j, i) is in order)
+            keys = src * n + dst
             order = np.argsort(keys)
             keys, src, dst, dist = keys[order], src[order], dst[order], dist[order]
         self._directed = (src, dst, dist)
@@ -341,9 +341,10 @@ class CrowdParallelEnv(ParallelEnv):
         if self.config["observation"] == "extended":
             parts.extend(self._extended(idx))
         # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.
-        m = idx.size
-        obs = np.minimum(np.maximum(np.concatenate(parts, axis=1), self._obs_low_rows[:m]),
-                         self._obs_high_rows[:m])
+        low, high = self._obs_low_rows, self._obs_high_rows
+        if idx.size < low.shape[0]:
+            low, high = low[:idx.size], high[:idx.size]
+        obs = np.minimum(np.maximum(np.concatenate(parts, axis=1), low), high)
         return dict(zip(self.agents, obs.astype(np.float32), strict=True))
 
     def _extended(self, idx: np.ndarray) -> list[np.ndarray]:

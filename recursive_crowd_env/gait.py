@@ -101,7 +101,7 @@ def gait_step(phase, trunk_velocity, lateral_accel, neck_yaw, dt):
     phase = np.asarray(phase, dtype=float)
     v = np.asarray(trunk_velocity, dtype=float).reshape(-1, 3)
     speed = np.hypot(v[:, 0], v[:, 1])
-    new_phase = np.mod(phase + 2.0 * np.pi * stride_frequency(speed) * dt, _TWO_PI)
+    new_phase = np.mod(phase + _TWO_PI * stride_frequency(speed) * dt, _TWO_PI)
     return new_phase, _joint_angles(new_phase.reshape(-1), v, speed, lateral_accel, neck_yaw)
 
 
