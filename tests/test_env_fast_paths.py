@@ -495,9 +495,10 @@ CASES = {
 }
 
 # Computed with the implementation ReferenceEnv reproduces, before the fast paths, on the
-# platform of PLATFORM_FINGERPRINT (x86-64 AVX-512, numpy 2.4.6, pymunk 7.4.0).
+# platform of PLATFORM_FINGERPRINT (x86-64 AVX-512, numpy 2.4.6, pymunk 7.4.0); six_agents
+# re-pinned after its lanes moved 3 m apart (the scenario's layout, not the step code).
 PINNED_DIGESTS = {
-    "six_agents": "c427f02bce3cdd0bc92b489e6bfbcfca90104b114d82226f79138a9e137bda93",
+    "six_agents": "f2b7e2916866a87307fcef591b8a16d427279168685c3c264ed3cbc3b53ef744",
     "random12_extended": "a24a3165fc78d75f9413c8587ddf624d28ffe21af1deb09fbbebb4872c5e3cb9",
     "circle8_reference": "ea53cb5235bc7dffa2b9055a21b0e2a1e558ca690c34eb9c442bcb44ad10d851",
     "crossing_terminate": "4e0a3644e7f649a73f68b7567f53a9a720c51b92262b0c1bb86ba8d015be6aac",
