@@ -79,7 +79,7 @@ class Response:
 
     plan: np.ndarray                 # (P, 3) trunk commands from the next step on
     primitive: int
-    loglik: float
+    loglik: float                    # forward log-likelihood; Viterbi score for a fallback
     partner_path: np.ndarray         # (H, 2) the partner's path this walker expected
     partner_primitive: int | None    # the primitive it expected the partner to use
 
@@ -146,7 +146,7 @@ class RecursiveReasoner:
         best, loglik = found.primitive, found.loglik
         plan = self._plan(best, int(found.states[n_observed - 1]))
         gap = self._gap(walker.window, plan, partner_pos)
-        turns = side is not None and self._side(walker.window, plan) not in (side, 0)
+        turns = side is not None and self._side(plan) not in (side, 0)
         if (gap < self.clearance or turns) and self.candidates > 1:
             # The recognised response does not clear the partner's predicted path (or steps to
             # the other side than the response under way): choose among it and the next best
@@ -160,7 +160,7 @@ class RecursiveReasoner:
             plans = np.stack([plan] + [self._plan(m, int(states[n_observed - 1]))
                                        for m, (_, states) in zip(ranked, paths, strict=True)])
             gaps = self._gap(walker.window, plans, partner_pos)
-            k = self._choose(gaps, self._side(walker.window, plans), side)
+            k = self._choose(gaps, self._side(plans), side)
             if k > 0:
                 m = ranked[k - 1]
                 best, loglik, plan, gap = m, float(scores[m]), plans[k], gaps[k]
@@ -205,7 +205,7 @@ class RecursiveReasoner:
         return int(np.argmax(gaps))
 
     @staticmethod
-    def _side(window: Window, plan: np.ndarray, step_aside: float = 0.1):
+    def _side(plan: np.ndarray, step_aside: float = 0.1):
         """+1 (left), -1 (right) or 0: where ``plan`` (H, 3) or plans (K, H, 3) take the
         walker sideways of its current heading by the plan's end (0 below ``step_aside`` m)."""
         own, _ = integrate_plan(np.zeros(2), 0.0, plan)
@@ -523,7 +523,7 @@ class RecursiveLevelPolicy(BasePolicy):
         # two walkers that chose their sides do not both switch and meet again.
         side = None
         if target == self.target and self.plan is not None:
-            side = int(self.reasoner._side(None, self.plan)) or None
+            side = int(self.reasoner._side(self.plan)) or None
         response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side)
         self.plan = response.plan
         self.plan_step = step
