@@ -48,7 +48,10 @@ from typing import Any
 
 import numpy as np
 
-from .perf_recognition import _cpu_model, time_interleaved
+from policies.primitives.library import json_default
+
+from .machine import cpu_model
+from .perf_recognition import median_ms, time_interleaved
 
 SECTIONS = ("kernel", "startup", "decision", "episodes", "env", "library", "scaling")
 HEAVY_MODULES = ("hmmlearn", "sklearn", "scipy", "numba", "matplotlib", "torch", "mpe2")
@@ -96,13 +99,9 @@ def machine() -> dict[str, Any]:
             versions[mod] = getattr(module, "__version__", None)
         except ImportError:
             versions[mod] = None
-    return {"cpu": _cpu_model(), "nproc": os.cpu_count(), "python": platform.python_version(),
+    return {"cpu": cpu_model(), "nproc": os.cpu_count(), "python": platform.python_version(),
             "platform": platform.platform(), "kernel_backend": kernels.backend(),
             "blas_threads": blas_threads(), **versions}
-
-
-def _median_ms(values: Sequence[float]) -> float:
-    return 1e3 * statistics.median(values)
 
 
 def _p95_ms(values: Sequence[float]) -> float:
@@ -533,12 +532,12 @@ def bench_decision(quick: bool) -> dict[str, Any]:
                            "warm_up_s": warm_s,
                            "responding_decisions": len(resp), "load_average": load_average()}
     if resp:
-        out.update(median_ms=_median_ms(resp), p95_ms=_p95_ms(resp), max_ms=1e3 * max(resp),
-                   all_decisions_median_ms=_median_ms(log["all"]))
+        out.update(median_ms=median_ms(resp), p95_ms=_p95_ms(resp), max_ms=1e3 * max(resp),
+                   all_decisions_median_ms=median_ms(log["all"]))
     if log["hmmlearn"]:
         ratios = [s / f for s, f in zip(log["hmmlearn"], log["paired_fast"], strict=True)]
-        out.update(hmmlearn_median_ms=_median_ms(log["hmmlearn"]),
-                   paired_fast_median_ms=_median_ms(log["paired_fast"]),
+        out.update(hmmlearn_median_ms=median_ms(log["hmmlearn"]),
+                   paired_fast_median_ms=median_ms(log["paired_fast"]),
                    hmmlearn_over_fast=statistics.median(ratios),
                    compared=len(ratios), same_decision=all(log["agree"]))
     return out
@@ -665,12 +664,12 @@ def bench_scaling(quick: bool) -> dict[str, Any]:
         lib = sized_library(base, n)
         log = run_decisions(_level_policies(2, library=lib), "six_agents", [0], steps)
         by_size.append({"n_primitives": n, "responding_decisions": len(log["responded"]),
-                        "median_ms": _median_ms(log["responded"]) if log["responded"] else None})
+                        "median_ms": median_ms(log["responded"]) if log["responded"] else None})
     for level in levels:
         log = run_decisions(_level_policies(level), "six_agents", [0], steps)
         timed = log["responded"] if level > 0 else log["level0_acts"]
         by_level.append({"level": level, "decisions": len(timed),
-                         "median_ms": _median_ms(timed) if timed else None,
+                         "median_ms": median_ms(timed) if timed else None,
                          "timed": "decisions that ran the recursion" if level else
                                   "act() at decision steps (level 0 walks on: no recursion)"})
     return {"by_primitives": by_size, "by_level": by_level, "steps_per_episode": steps,
@@ -855,16 +854,8 @@ def run(quick: bool = False, only: Sequence[str] | None = None, out: Path | None
         out.mkdir(parents=True, exist_ok=True)
         png = plot(res, out / "perf.png")
         res["plot"] = str(png) if png else None
-        (out / "perf.json").write_text(json.dumps(res, indent=1, default=_json_default) + "\n")
+        (out / "perf.json").write_text(json.dumps(res, indent=1, default=json_default) + "\n")
     return res
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from .machine import cpu_model
+
 COUNTS: tuple[int, ...] = (2, 3, 6, 20, 100)
 GROWTH: tuple[int, ...] = (2, 5, 10, 20, 50, 100, 200, 300, 500)
 QUICK_GROWTH: tuple[int, ...] = (2, 10, 50, 100, 200)
@@ -116,15 +118,6 @@ def load_1min() -> float | None:
 
 
 def machine() -> dict[str, Any]:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
     versions = {}
     for mod in ("numpy", "pymunk", "pettingzoo", "mpe2"):
         try:
@@ -132,7 +125,7 @@ def machine() -> dict[str, Any]:
             versions[mod] = getattr(module, "__version__", getattr(module, "version", None))
         except ImportError:
             versions[mod] = None
-    return {"cpu": cpu, "nproc": os.cpu_count(), "python": platform.python_version(),
+    return {"cpu": cpu_model(), "nproc": os.cpu_count(), "python": platform.python_version(),
             "platform": platform.platform(), **versions}
 
 

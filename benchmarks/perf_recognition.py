@@ -40,19 +40,9 @@ if __name__ == "__main__":
 
 import numpy as np  # noqa: E402
 
+from benchmarks.machine import cpu_model  # noqa: E402
 from policies.primitives import kernels  # noqa: E402
 from policies.primitives.library import PrimitiveLibrary, synthetic_library  # noqa: E402
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _window(lib: PrimitiveLibrary, n_frames: int, rng: np.random.Generator, m: int):
@@ -62,7 +52,7 @@ def _window(lib: PrimitiveLibrary, n_frames: int, rng: np.random.Generator, m: i
     return lib.means[m, states] + noise * np.sqrt(lib.variances[m, states])
 
 
-def _median_ms(samples: list[float]) -> float:
+def median_ms(samples: list[float]) -> float:
     return 1e3 * statistics.median(samples)
 
 
@@ -84,8 +74,8 @@ def time_interleaved(cases: dict, repeats: int, slow, slow_repeats: int):
             f()
             wall[name].append(time.perf_counter() - t0)
             cpu[name].append(time.process_time() - c0)
-    return ({k: _median_ms(v) for k, v in wall.items()},
-            {k: _median_ms(v) for k, v in cpu.items()})
+    return ({k: median_ms(v) for k, v in wall.items()},
+            {k: median_ms(v) for k, v in cpu.items()})
 
 
 def run(library: PrimitiveLibrary, n_frames: int = 100, horizon: int = 200, repeats: int = 50,
@@ -121,7 +111,7 @@ def run(library: PrimitiveLibrary, n_frames: int = 100, horizon: int = 200, repe
     import hmmlearn
 
     return {
-        "machine": {"nproc": os.cpu_count(), "cpu": _cpu_model(),
+        "machine": {"nproc": os.cpu_count(), "cpu": cpu_model(),
                     "python": platform.python_version(), "numpy": np.__version__,
                     "hmmlearn": hmmlearn.__version__,
                     "blas_threads_env": {k: os.environ.get(k) for k in _THREAD_VARS},

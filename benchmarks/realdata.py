@@ -64,6 +64,8 @@ import numpy as np  # noqa: E402
 
 from policies.argtypes import non_negative_int, positive_int  # noqa: E402
 
+from .machine import cpu_model  # noqa: E402
+
 PROG = "recursive-crowd-bench realdata"
 N_OBS = 8
 N_PRED = 12
@@ -602,16 +604,7 @@ def command_line(args) -> str:
 
 
 def machine() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+    return {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
             "numpy": np.__version__}
 
 

@@ -142,7 +142,8 @@ def _check_arrays(startprob, transmat, means, variances) -> None:
             f"= {transmat[k, i, j]!r} (only i -> i and i -> i+1 are allowed)")
 
 
-def _json_default(obj):
+def json_default(obj):
+    """``json.dumps`` ``default`` for numpy scalars and arrays."""
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
@@ -153,7 +154,7 @@ def _json_default(obj):
 def _jsonable(obj, what: str):
     """Deep copy of ``obj`` through JSON, so the in-memory value equals the loaded one."""
     try:
-        return json.loads(json.dumps(obj, default=_json_default, allow_nan=False))
+        return json.loads(json.dumps(obj, default=json_default, allow_nan=False))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{what} is not JSON serialisable: {exc}") from None
 
