@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from recursive_crowd_env.constants import COLLISION_DISTANCE, DT, PARTNER_DIMS
-from recursive_crowd_env.state_vector import partner_reference, reference_line
+from recursive_crowd_env.state_vector import partner_reference, reference_line, wrap_angle
 
 from .base import BasePolicy, goal_velocity
 from .history import Window, WorldMemory
@@ -163,7 +163,7 @@ class RecursiveReasoner:
             k = self._choose(gaps, self._side(plans), side)
             if k > 0:
                 m = ranked[k - 1]
-                best, loglik, plan, gap = m, float(scores[m]), plans[k], gaps[k]
+                best, loglik, plan = m, float(scores[m]), plans[k]
         return Response(plan=plan, primitive=best, loglik=loglik, partner_path=partner_pos,
                         partner_primitive=partner_primitive)
 
@@ -393,7 +393,7 @@ class RecursiveLevelPolicy(BasePolicy):
         me, other = self.memory.tracks[SELF], self.memory.tracks[target]
         _, mine = reference_line(me.positions[me.count - 1], me.goal)
         _, theirs = reference_line(other.positions[other.count - 1], other.goal)
-        return float(np.angle(np.exp(1j * (float(theirs) - float(mine)))))
+        return float(wrap_angle(float(theirs) - float(mine)))
 
     def _escalates(self, target: str, info: dict, step: int) -> bool:
         """Whether a committed response to ``target`` gives way to a new decision at a higher
@@ -490,9 +490,9 @@ class RecursiveLevelPolicy(BasePolicy):
             self.explanation = {"level": self.acting_level, "target": None,
                                 "estimated_level": None}
             return
-        if target == self.target and step < self.committed_until \
-                and not t_hit < self.reconsider_time \
-                and not self._escalates(target, info, step):
+        committed = target == self.target and step < self.committed_until
+        escalates = committed and self._escalates(target, info, step)
+        if committed and not t_hit < self.reconsider_time and not escalates:
             # The plan is kept, but what the walker now thinks of its target is still news.
             fields = self._estimate_fields(target)
             if self.explanation is not None and any(
@@ -507,11 +507,9 @@ class RecursiveLevelPolicy(BasePolicy):
                             target: other.positions[other.count - 1].copy()}
         # A response reconsidered before its commitment ends keeps its level: two estimating
         # walkers that each see the other yield would otherwise both turn straight at once.
-        reconsidering = target == self.target and step < self.committed_until
         self.target = target
-        level = self.level_for(target, info)
-        if reconsidering and not self._escalates(target, info, step):
-            level = self.acting_level
+        level = self.acting_level if committed and not escalates \
+            else self.level_for(target, info)
         self._raised_since = None
         self.acting_level = level
         if level == 0:
