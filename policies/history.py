@@ -42,6 +42,7 @@ class Track:
         self.trunk = np.zeros((self._size, 3))
         self.joints = np.zeros((self._size, N_JOINTS))
         self.count = 0
+        self.last_step = -1  # a Python int: WorldMemory checks every track at every step
         self.start = np.zeros(2)
         self.goal = np.zeros(2)
         self.preferred_speed = 1.0
@@ -66,10 +67,7 @@ class Track:
         self.goal = entry["goal"]
         self.preferred_speed = float(entry["preferred_speed"])
         self.count = k + 1
-
-    @property
-    def last_step(self) -> int:
-        return int(self.steps[self.count - 1]) if self.count else -1
+        self.last_step = int(step)
 
     def window(self, n: int) -> Window:
         lo = max(0, self.count - n)
@@ -94,13 +92,18 @@ class WorldMemory:
         self.step = -1
 
     def update(self, me: str, info: dict) -> None:
-        self.step = int(info["step"])
+        step = self.step = int(info["step"])
+        tracks = self.tracks
         self._push(me, info)
         for name, entry in info.get("neighbours", {}).items():
-            self._push(name, entry)
-        stale = [n for n, t in self.tracks.items() if self.step - t.last_step > self.capacity]
+            track = tracks.get(name)
+            if track is None:
+                track = tracks[name] = Track(self.capacity)
+            track.push(step, entry)
+        oldest = step - self.capacity
+        stale = [n for n, t in tracks.items() if t.last_step < oldest]
         for name in stale:
-            del self.tracks[name]
+            del tracks[name]
 
     def _push(self, name: str, entry: dict) -> None:
         track = self.tracks.get(name)

@@ -41,6 +41,13 @@ def straight_line(position, velocity, horizon, dt=DT):
     return np.asarray(position, float) + k * np.asarray(velocity, float)
 
 
+def straight_lines(positions, velocities, horizon, dt=DT):
+    """:func:`straight_line` of each walker of ``positions``, ``velocities`` (N, 2):
+    (N, H, 2), the same numbers."""
+    k = np.arange(1, horizon + 1)[:, None] * dt
+    return np.asarray(positions, float)[:, None, :] + k * np.asarray(velocities, float)[:, None, :]
+
+
 class ConstantVelocityPredictor:
     """The walker keeps its current velocity and heading."""
 

@@ -26,7 +26,13 @@ from recursive_crowd_env.state_vector import partner_reference, reference_line, 
 
 from .base import BasePolicy, goal_velocity
 from .history import Window, WorldMemory
-from .prediction import integrate_plan, make_predictor, straight_line
+from .prediction import (
+    ConstantVelocityPredictor,
+    integrate_plan,
+    make_predictor,
+    straight_line,
+    straight_lines,
+)
 
 SELF = "__self__"
 
@@ -119,6 +125,7 @@ class RecursiveReasoner:
         self.candidates = max(1, int(candidates))
         self.clearance = float(clearance)
         self.recognitions = 0
+        self._plans = _plan_cache(library, self.horizon) if synthesis == "expected" else None
 
     # -- recursion -----------------------------------------------------------------------
     def predict(self, walker: View, other: View, level: int):
@@ -144,9 +151,9 @@ class RecursiveReasoner:
         found = recognise(self.library, x, mask=mask, start="uniform")
         self.recognitions += 1
         best, loglik = found.primitive, found.loglik
-        plan = self._plan(best, int(found.states[n_observed - 1]))
+        plan, plan_side = self._plan(best, int(found.states[n_observed - 1]))
         gap = self._gap(walker.window, plan, partner_pos)
-        turns = side is not None and self._side(plan) not in (side, 0)
+        turns = side is not None and plan_side not in (side, 0)
         if (gap < self.clearance or turns) and self.candidates > 1:
             # The recognised response does not clear the partner's predicted path (or steps to
             # the other side than the response under way): choose among it and the next best
@@ -157,24 +164,38 @@ class RecursiveReasoner:
             ranked = [m for m in np.argsort(-scores, kind="stable")[:self.candidates].tolist()
                       if m != best]
             paths = viterbi_many(self.library, ranked, x, mask=mask, start="uniform")
-            plans = np.stack([plan] + [self._plan(m, int(states[n_observed - 1]))
-                                       for m, (_, states) in zip(ranked, paths, strict=True)])
+            options = [(plan, plan_side)] + [self._plan(m, int(states[n_observed - 1]))
+                                             for m, (_, states) in zip(ranked, paths,
+                                                                       strict=True)]
+            plans = np.stack([p for p, _ in options])
             gaps = self._gap(walker.window, plans, partner_pos)
-            k = self._choose(gaps, self._side(plans), side)
+            k = self._choose(gaps, np.array([s for _, s in options]), side)
             if k > 0:
                 m = ranked[k - 1]
                 best, loglik, plan = m, float(scores[m]), plans[k]
         return Response(plan=plan, primitive=best, loglik=loglik, partner_path=partner_pos,
                         partner_primitive=partner_primitive)
 
-    def _plan(self, m: int, state: int) -> np.ndarray:
-        """Trunk commands (H, 3) primitive ``m`` generates from node ``state`` on."""
+    def _plan(self, m: int, state: int) -> tuple[np.ndarray, int]:
+        """Trunk commands (H, 3) primitive ``m`` generates from node ``state`` on (read-only),
+        and their side (see :meth:`_side`)."""
         from .primitives.kernels import synthesize
 
+        cache = self._plans
+        hit = None if cache is None else cache.get((m, state))
+        if hit is not None:
+            return hit
         # synthesize's first output is already the node of the next frame.
         _, outputs = synthesize(self.library, m, state, self.horizon, rng=self.rng,
                                 mode=self.synthesis)
-        return outputs[:, 0:3].copy()
+        plan = outputs[:, 0:3].copy()
+        plan.flags.writeable = False
+        out = (plan, int(self._side(plan)))
+        if cache is not None:
+            if len(cache) >= _PLAN_CACHE_SIZE:
+                cache.clear()
+            cache[(m, state)] = out
+        return out
 
     def _choose(self, gaps, sides, side) -> int:
         """Index of the plan to follow among candidates (index 0 the recognised one, then by
@@ -249,6 +270,23 @@ class RecursiveReasoner:
         return x, mask, n_obs
 
 
+_PLAN_CACHES: dict[tuple[int, int], tuple[object, dict]] = {}
+_PLAN_CACHE_SIZE = 2048  # plans of 150 frames: 3.6 kB each, 7 MB in all
+
+
+def _plan_cache(library, horizon: int) -> dict:
+    """The (primitive, node) -> (plan, side) cache that every reasoner over ``library`` with
+    ``horizon`` shares. Expected-mode synthesis is a function of the two alone, and the walkers
+    of a crowd ask for the same few hundred plans again and again."""
+    key = (id(library), horizon)
+    hit = _PLAN_CACHES.get(key)
+    if hit is None or hit[0] is not library:
+        if len(_PLAN_CACHES) >= 8:
+            _PLAN_CACHES.clear()
+        hit = _PLAN_CACHES[key] = (library, {})
+    return hit[1]
+
+
 _FLOORED: dict[tuple[int, bytes], object] = {}
 
 
@@ -261,12 +299,13 @@ def _floored_cache(library, floor):
     return _FLOORED[key][1]
 
 
-def first_collision_time(own_path, other_path, distance=COLLISION_DISTANCE, dt=DT):
-    """Time (s) of the first frame at which the two predicted paths come closer than
-    ``distance``, or ``inf``."""
-    gap = np.hypot(*(own_path - other_path).T)
-    hit = np.flatnonzero(gap < distance)
-    return float((hit[0] + 1) * dt) if hit.size else np.inf
+def first_collision_times(own_path, other_paths, distance=COLLISION_DISTANCE, dt=DT):
+    """(N,) time (s) of the first frame at which ``own_path`` (H, 2) comes closer than
+    ``distance`` to each of ``other_paths`` (N, H, 2), or ``inf``."""
+    d = own_path - other_paths
+    close = np.hypot(d[..., 0], d[..., 1]) < distance
+    first = np.argmax(close, axis=-1)
+    return np.where(close.any(axis=-1), (first + 1) * dt, np.inf)
 
 
 def _path_summary(path, every=10):
@@ -460,22 +499,27 @@ class RecursiveLevelPolicy(BasePolicy):
         return path
 
     def select_target(self, info):
-        """The visible walker with the earliest predicted collision (paper 4.2), or None."""
+        """The visible walker with the earliest predicted collision (paper 4.2), or None;
+        its predicted collision time (s) and every visible walker's predicted path (H, 2)."""
+        names = list(info.get("neighbours", {}))
+        if not names:
+            return None, np.inf, {}
         own = self.intended_path(info)
-        best, best_time, paths = None, np.inf, {}
-        for name in info.get("neighbours", {}):
-            track = self.memory.tracks[name]
-            if self.level > 0:
-                path, _ = self.reasoner.predictor.predict(track.window(self.window),
-                                                          self.horizon)
-            else:
-                path = straight_line(track.positions[track.count - 1],
-                                     track.velocities[track.count - 1], self.horizon)
-            t = first_collision_time(own, path, self.safety_distance)
-            paths[name] = path
-            if t < best_time:
-                best, best_time = name, t
-        return best, best_time, paths
+        tracks = [self.memory.tracks[name] for name in names]
+        if self.level == 0 or isinstance(self.reasoner.predictor, ConstantVelocityPredictor):
+            # One array operation for all of them (the same numbers as one straight_line each):
+            # in a crowd this runs for every walker in range at every decision.
+            paths = straight_lines(np.array([t.positions[t.count - 1] for t in tracks]),
+                                   np.array([t.velocities[t.count - 1] for t in tracks]),
+                                   self.horizon)
+        else:
+            paths = np.stack([self.reasoner.predictor.predict(t.window(self.window),
+                                                              self.horizon)[0]
+                              for t in tracks])
+        times = first_collision_times(own, paths, self.safety_distance)
+        k = int(np.argmin(times))  # the first of equal times, as walkers are listed
+        best, best_time = (names[k], float(times[k])) if times[k] < np.inf else (None, np.inf)
+        return best, best_time, dict(zip(names, paths, strict=True))
 
     def decide(self, info, step) -> None:
         target, t_hit, paths = self.select_target(info)

@@ -271,37 +271,39 @@ def _nb_viterbi_run(aug, k0, v, tmp, log_adv):  # pragma: no cover (numba)
                 vc[j] = max(vc[j], tmp[j]) + ee[j]
 
 
-def _nb_viterbi_path(e, delta, log_stay, log_adv, states):  # pragma: no cover (numba)
-    """Viterbi of one primitive: e (T, S) emissions, delta (S,) its first frame (changed in
-    place), log_adv (S,) with -inf in row 0 (state 0 is never entered by advancing); fills
-    states (T,) and returns the log-probability (not yet floored at LOG_ZERO). The steps and
-    ties of kernels.viterbi."""
-    n, s = e.shape
+def _nb_viterbi_paths(e, delta, log_stay, log_adv, states, logprob):  # pragma: no cover
+    """Viterbi of K primitives (numba): e (K, T, S) emissions, delta (K, S) their first frame
+    (changed in place), log_stay and log_adv (K, S), log_adv[:, 0] = -inf (state 0 is never
+    entered by advancing); fills states (K, T) and logprob (K,) (not yet floored at
+    LOG_ZERO). The steps and ties of kernels.viterbi."""
+    n_models, n, s = e.shape
     advanced = np.zeros((n, s), np.bool_)
-    for t in range(1, n):
-        for i in range(s - 1, -1, -1):
-            stay = delta[i] + log_stay[i]
-            adv = (delta[i - 1] if i > 0 else 0.0) + log_adv[i]
-            if adv > stay:
-                advanced[t, i] = True
-                delta[i] = adv + e[t, i]
-            else:
-                delta[i] = stay + e[t, i]
-    cur = 0
-    for i in range(1, s):
-        if delta[i] > delta[cur]:
-            cur = i
-    logprob = delta[cur]
-    states[n - 1] = cur
-    for t in range(n - 1, 0, -1):
-        if advanced[t, cur]:
-            cur -= 1
-        states[t - 1] = cur
-    return logprob
+    for q in range(n_models):
+        dq, eq, ls, la = delta[q], e[q], log_stay[q], log_adv[q]
+        for t in range(1, n):
+            for i in range(s - 1, -1, -1):
+                stay = dq[i] + ls[i]
+                adv = (dq[i - 1] if i > 0 else 0.0) + la[i]
+                if adv > stay:
+                    advanced[t, i] = True
+                    dq[i] = adv + eq[t, i]
+                else:
+                    advanced[t, i] = False
+                    dq[i] = stay + eq[t, i]
+        cur = 0
+        for i in range(1, s):
+            if dq[i] > dq[cur]:
+                cur = i
+        logprob[q] = dq[cur]
+        states[q, n - 1] = cur
+        for t in range(n - 1, 0, -1):
+            if advanced[t, cur]:
+                cur -= 1
+            states[q, t - 1] = cur
 
 
 _NUMBA_SOURCES = {"forward_run": _nb_forward_run, "viterbi_run": _nb_viterbi_run,
-                  "viterbi_path": _nb_viterbi_path}
+                  "viterbi_paths": _nb_viterbi_paths}
 
 
 # --------------------------------------------------------------------------------------------
@@ -912,12 +914,37 @@ def viterbi_many(library: PrimitiveLibrary, ms, X, mask=None, start: str = "unif
         raise ValueError("viterbi needs at least one frame")
     plan = _emission_plan(library, X, mask, stay=False)
     e = _apply_plan(library, plan, n_frames, False, cols=ms)
-    return [_viterbi_path(library, m, np.ascontiguousarray(e[:, :, k]), start)
-            for k, m in enumerate(ms)]
+    return _viterbi_paths(library, ms, e, start)
+
+
+def _viterbi_paths(library: PrimitiveLibrary, ms: list[int], e: np.ndarray, start: str):
+    """viterbi of each primitive ``ms[k]`` over its emissions ``e[:, :, k]`` ((T, S, K),
+    T >= 1); with numba in one kernel call, which costs what one primitive's did."""
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS}, got {start!r}")
+    nb = _nb()
+    if nb is None:
+        return [_viterbi_path(library, m, np.ascontiguousarray(e[:, :, k]), start)
+                for k, m in enumerate(ms)]
+    n_frames, s, _ = e.shape
+    ek = np.array(e.transpose(2, 0, 1), dtype=np.float64, order="C")
+    if start == "uniform":
+        delta = ek[:, 0, :] - np.log(s)
+    else:
+        delta = ek[:, 0, :] + library.log_startprob[:, ms].T
+    log_adv = _writable(library.log_advance[:, ms].T)
+    log_adv[:, 0] = -np.inf  # see _viterbi_path
+    states = np.empty((len(ms), n_frames), dtype=np.intp)
+    logprob = np.empty(len(ms))
+    nb["viterbi_paths"](ek, _writable(delta), _writable(library.log_stay[:, ms].T), log_adv,
+                        states, logprob)
+    return [(_floor(float(lp)), st) for lp, st in zip(logprob.tolist(), states, strict=True)]
 
 
 def _viterbi_path(library: PrimitiveLibrary, m: int, e: np.ndarray, start: str):
     """viterbi of primitive m over its (T, S) emissions e (T >= 1)."""
+    if _nb() is not None:
+        return _viterbi_paths(library, [m], e[:, :, None], start)[0]
     n_frames, s = e.shape
     log_stay = library.log_stay[:, m]
     # State 0 has no predecessor: -inf (not LOG_ZERO) in row 0 keeps it from "advancing" from
@@ -932,11 +959,6 @@ def _viterbi_path(library: PrimitiveLibrary, m: int, e: np.ndarray, start: str):
     else:
         raise ValueError(f"start must be one of {STARTS}, got {start!r}")
     states = np.empty(n_frames, dtype=np.intp)
-    nb = _nb()
-    if nb is not None:
-        logprob = nb["viterbi_path"](_writable(e), _writable(delta), _writable(log_stay),
-                                     log_adv, states)
-        return _floor(float(logprob)), states
     advanced = np.zeros((n_frames, s), dtype=bool)
     stay = np.empty(s)
     adv = np.empty(s)
