@@ -255,7 +255,7 @@ class RecursiveReasoner:
         x[:n_obs, 3:23] = w.joints
         mask[:n_obs, self.self_dims] = True
         if self.partner_scored:
-            _, iw, io = np.intersect1d(w.steps, o.steps, assume_unique=True, return_indices=True)
+            iw, io = _common_frames(w.steps, o.steps)
             if iw.size:
                 x[iw, 23:26] = partner_reference(walker.anchor, walker.goal, w.positions[iw],
                                                  o.positions[io], o.headings[io])
@@ -268,6 +268,18 @@ class RecursiveReasoner:
                                                  partner_head, own_progress=own)
             mask[n_obs:, 23:26] = True
         return x, mask, n_obs
+
+
+def _common_frames(a: np.ndarray, b: np.ndarray):
+    """Indices into the (ascending, unique) step arrays ``a`` and ``b`` of the steps both hold,
+    as ``np.intersect1d`` gives them; by arithmetic when both are unbroken runs of steps (a
+    walker seen at every step), which they nearly always are."""
+    if len(a) and len(b) and a[-1] - a[0] == len(a) - 1 and b[-1] - b[0] == len(b) - 1:
+        lo, hi = max(a[0], b[0]), min(a[-1], b[-1]) + 1
+        n = max(0, int(hi - lo))
+        return np.arange(lo - a[0], lo - a[0] + n), np.arange(lo - b[0], lo - b[0] + n)
+    _, ia, ib = np.intersect1d(a, b, assume_unique=True, return_indices=True)
+    return ia, ib
 
 
 _PLAN_CACHES: dict[tuple[int, int], tuple[object, dict]] = {}
@@ -561,10 +573,12 @@ class RecursiveLevelPolicy(BasePolicy):
             self.explanation = {"level": 0, "target": target, "collision_time": round(t_hit, 3),
                                 **self._estimate_fields(target)}
             return
-        # Reconsidering a response under way: keep stepping to the side it chose, so that
-        # two walkers that chose their sides do not both switch and meet again.
+        # A response under way keeps stepping to the side it chose, so that two walkers that
+        # chose their sides do not both switch and meet again. (This holds as well when the
+        # new decision is about another walker than the plan's: ``self.target`` is already
+        # the new one here. The measured tables are with this rule.)
         side = None
-        if target == self.target and self.plan is not None:
+        if self.plan is not None:
             side = int(self.reasoner._side(self.plan)) or None
         response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side)
         self.plan = response.plan

@@ -302,6 +302,85 @@ def test_episode_with_and_without_pruning_agrees():
             np.testing.assert_allclose(plan, plan2, rtol=1e-12)
 
 
+def test_common_frames_is_intersect1d():
+    """The arithmetic shortcut for unbroken runs of steps gives intersect1d's indices, and
+    windows with gaps fall back to it."""
+    from policies.recursive import _common_frames
+
+    rng = np.random.default_rng(0)
+    for _ in range(3000):
+        a0, b0 = rng.integers(0, 40, size=2)
+        a = np.arange(a0, a0 + rng.integers(0, 25))
+        b = np.arange(b0, b0 + rng.integers(0, 25))
+        if len(a) > 3 and rng.random() < 0.3:
+            a = np.delete(a, rng.integers(1, len(a) - 1))
+        ia, ib = _common_frames(a, b)
+        _, ja, jb = np.intersect1d(a, b, assume_unique=True, return_indices=True)
+        np.testing.assert_array_equal(ia, ja)
+        np.testing.assert_array_equal(ib, jb)
+
+
+def test_target_selection_equals_one_prediction_per_walker():
+    """select_target's one array operation over the walkers in range picks the walker, and
+    the time, that one constant-velocity prediction and one path comparison per walker do."""
+    from benchmarks.perf import _level_policies, run_decisions
+    from policies.prediction import straight_line
+    from policies.recursive import RecursiveLevelPolicy
+    from recursive_crowd_env.constants import DT
+
+    checked = []
+    original = RecursiveLevelPolicy.select_target
+
+    def checking(self, info):
+        best, best_time, paths = original(self, info)
+        own = self.intended_path(info)
+        expected, expected_time = None, np.inf
+        for name in info.get("neighbours", {}):
+            track = self.memory.tracks[name]
+            path = straight_line(track.positions[track.count - 1],
+                                 track.velocities[track.count - 1], self.horizon)
+            np.testing.assert_array_equal(paths[name], path)
+            gap = np.hypot(*(own - path).T)
+            hit = np.flatnonzero(gap < self.safety_distance)
+            t = float((hit[0] + 1) * DT) if hit.size else np.inf
+            if t < expected_time:
+                expected, expected_time = name, t
+        assert (best, best_time) == (expected, expected_time)
+        checked.append(best is not None)
+        return best, best_time, paths
+
+    RecursiveLevelPolicy.select_target = checking
+    try:
+        run_decisions(_level_policies(1), "six_agents", [0], 400)
+    finally:
+        RecursiveLevelPolicy.select_target = original
+    assert any(checked) and not all(checked)  # both outcomes were exercised
+
+
+def test_cached_plans_are_what_synthesis_gives():
+    """Every (primitive, node) plan a crowd of reasoners shares is the expected-mode synthesis
+    of that node, read-only, with its side."""
+    from benchmarks.perf import _level_policies, run_decisions
+    from policies.recursive import RecursiveReasoner
+
+    made = {}
+
+    def make(agents):
+        made.update(_level_policies(2)(agents))
+        return made
+
+    run_decisions(make, "six_agents", [0], 400)
+    reasoner = next(iter(made.values())).reasoner
+    cache = reasoner._plans
+    assert cache and all(p.reasoner._plans is cache for p in made.values())
+    for (m, state), (plan, side) in cache.items():
+        _, outputs = K.synthesize(reasoner.library, m, state, reasoner.horizon,
+                                  mode="expected")
+        np.testing.assert_array_equal(plan, outputs[:, 0:3])
+        assert not plan.flags.writeable
+        assert side == int(RecursiveReasoner._side(outputs[:, 0:3]))
+
+
 # ------------------------------------------------------------------ benchmark smoke test
 
 
