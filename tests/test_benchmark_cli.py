@@ -314,6 +314,25 @@ def test_resume_after_a_truncated_episodes_file(tmp_path, reference_run):
     assert eps[0] == json.loads(text[0])  # the finished episode was kept, not replayed
 
 
+def test_a_run_resumed_with_fewer_episodes_summarises_its_first_ones(tmp_path, reference_run):
+    """``--resume DIR --episodes N`` on a longer (or interrupted) run gives the summary of a
+    fresh N-episode run, byte for byte, and keeps the other episodes on disk: how a table
+    reports the seeds a long sweep has finished, and how the sweep is later extended."""
+    fresh = tmp_path / "two"
+    two = list(RUN)
+    two[two.index("--episodes") + 1] = 2
+    bench(*two, "--workers", 1, "--out", fresh)
+    cut = tmp_path / "cut"
+    shutil.copytree(reference_run, cut)
+    bench("run", "--resume", cut, "--episodes", 2, "--workers", 1, "--no-plots",
+          "--no-progress")
+    assert _summary_bytes(cut) == _summary_bytes(fresh)
+    assert len(lines(cut / "episodes.jsonl")) == 4
+    bench("run", "--resume", cut, "--episodes", 4, "--workers", 1, "--no-plots",
+          "--no-progress")
+    assert _summary_bytes(cut) == _summary_bytes(reference_run)
+
+
 def test_resume_after_sigkill_mid_run(tmp_path, reference_run):
     out = tmp_path / "killed"
     process = subprocess.Popen([sys.executable, "-m", "benchmarks", *map(str, RUN),
