@@ -272,39 +272,32 @@ def _nb_viterbi_run(aug, k0, v, tmp, log_adv):  # pragma: no cover (numba)
 
 
 def _nb_viterbi_paths(e, delta, log_stay, log_adv, states, logprob):  # pragma: no cover
-    """Viterbi of K primitives (numba): e (T, S, K) emissions, delta (S, K) their first frame
-    (changed in place), log_stay and log_adv (S, K), log_adv[0] = -inf (state 0 is never
+    """Viterbi of K primitives (numba): e (K, T, S) emissions, delta (K, S) their first frame
+    (changed in place), log_stay and log_adv (K, S), log_adv[:, 0] = -inf (state 0 is never
     entered by advancing); fills states (K, T) and logprob (K,) (not yet floored at
-    LOG_ZERO). The steps and ties of kernels.viterbi; the primitives are the inner loop, so
-    that several run side by side in SIMD lanes."""
-    n, s, n_models = e.shape
-    advanced = np.zeros((n, s, n_models), np.bool_)
-    for t in range(1, n):
-        et, at = e[t], advanced[t]
-        for i in range(s - 1, 0, -1):
-            dp, dc, ls, la, ei, ai = delta[i - 1], delta[i], log_stay[i], log_adv[i], et[i], at[i]
-            for q in range(n_models):
-                stay = dc[q] + ls[q]
-                adv = dp[q] + la[q]
-                up = adv > stay
-                ai[q] = up
-                dc[q] = (adv if up else stay) + ei[q]
-        dc, ls, la, ei, ai = delta[0], log_stay[0], log_adv[0], et[0], at[0]
-        for q in range(n_models):
-            stay = dc[q] + ls[q]
-            adv = 0.0 + la[q]
-            up = adv > stay
-            ai[q] = up
-            dc[q] = (adv if up else stay) + ei[q]
+    LOG_ZERO). The steps and ties of kernels.viterbi."""
+    n_models, n, s = e.shape
+    advanced = np.zeros((n, s), np.bool_)
     for q in range(n_models):
+        dq, eq, ls, la = delta[q], e[q], log_stay[q], log_adv[q]
+        for t in range(1, n):
+            for i in range(s - 1, -1, -1):
+                stay = dq[i] + ls[i]
+                adv = (dq[i - 1] if i > 0 else 0.0) + la[i]
+                if adv > stay:
+                    advanced[t, i] = True
+                    dq[i] = adv + eq[t, i]
+                else:
+                    advanced[t, i] = False
+                    dq[i] = stay + eq[t, i]
         cur = 0
         for i in range(1, s):
-            if delta[i, q] > delta[cur, q]:
+            if dq[i] > dq[cur]:
                 cur = i
-        logprob[q] = delta[cur, q]
+        logprob[q] = dq[cur]
         states[q, n - 1] = cur
         for t in range(n - 1, 0, -1):
-            if advanced[t, cur, q]:
+            if advanced[t, cur]:
                 cur -= 1
             states[q, t - 1] = cur
 
@@ -934,16 +927,16 @@ def _viterbi_paths(library: PrimitiveLibrary, ms: list[int], e: np.ndarray, star
         return [_viterbi_path(library, m, np.ascontiguousarray(e[:, :, k]), start)
                 for k, m in enumerate(ms)]
     n_frames, s, _ = e.shape
-    e = _contiguous(e)
+    ek = np.array(e.transpose(2, 0, 1), dtype=np.float64, order="C")
     if start == "uniform":
-        delta = e[0] - np.log(s)
+        delta = ek[:, 0, :] - np.log(s)
     else:
-        delta = e[0] + library.log_startprob[:, ms]
-    log_adv = _writable(library.log_advance[:, ms])
-    log_adv[0] = -np.inf  # see _viterbi_path
+        delta = ek[:, 0, :] + library.log_startprob[:, ms].T
+    log_adv = _writable(library.log_advance[:, ms].T)
+    log_adv[:, 0] = -np.inf  # see _viterbi_path
     states = np.empty((len(ms), n_frames), dtype=np.intp)
     logprob = np.empty(len(ms))
-    nb["viterbi_paths"](e, _writable(delta), _writable(library.log_stay[:, ms]), log_adv,
+    nb["viterbi_paths"](ek, _writable(delta), _writable(library.log_stay[:, ms].T), log_adv,
                         states, logprob)
     return [(_floor(float(lp)), st) for lp, st in zip(logprob.tolist(), states, strict=True)]
 
