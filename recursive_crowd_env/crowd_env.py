@@ -412,12 +412,15 @@ class CrowdParallelEnv(ParallelEnv):
             rows = block.take(dst, axis=0)
             vectors = np.concatenate([rows[:, 4:27], self._seen], axis=1)
             at = (src if every else np.searchsorted(live, src)).tolist()
-            # Slicing each row is cheaper than making a list per column.
-            for row, k, r, x in zip(at, dst.tolist(), rows, vectors, strict=True):
+            # zip over the column ranges yields each row's slices, made in C: the same views
+            # as slicing every row in Python (which costs more from a few neighbours on).
+            for row, k, p, v, tv, q, s, g, x in zip(
+                    at, dst.tolist(), rows[:, 0:2], rows[:, 2:4], rows[:, 4:7], rows[:, 7:27],
+                    rows[:, 27:29], rows[:, 29:31], vectors, strict=True):
                 neighbours[row][names[k]] = {
-                    "position": r[0:2], "heading": heading[k], "velocity": r[2:4],
-                    "yaw_rate": yaw_rate[k], "trunk_velocity": r[4:7], "joints": r[7:27],
-                    "start": r[27:29], "goal": r[29:31], "preferred_speed": speed[k],
+                    "position": p, "heading": heading[k], "velocity": v,
+                    "yaw_rate": yaw_rate[k], "trunk_velocity": tv, "joints": q,
+                    "start": s, "goal": g, "preferred_speed": speed[k],
                     "state_vector": x}
         if not every:
             order = live.tolist()
