@@ -358,11 +358,14 @@ class CrowdParallelEnv(ParallelEnv):
             dist = ph.distances()[idx]
             dist[:, ~ph.alive] = np.inf
             order = np.argsort(dist, axis=1)[:, :k]
+            # The walkers' own rows once, not once per slot; take: the same rows as fancy
+            # indexing at a fraction of its cost.
+            own, heading = ph.positions.take(idx, axis=0), ph.headings[idx]
             for slot in range(min(k, order.shape[1])):
                 j = order[:, slot]
                 present = dist[np.arange(len(idx)), j] < self.sensing_radius
-                rel = rotate_to_frame(ph.positions[j] - ph.positions[idx], ph.headings[idx])
-                vel = rotate_to_frame(ph.velocities[j], ph.headings[idx])
+                rel = rotate_to_frame(ph.positions.take(j, axis=0) - own, heading)
+                vel = rotate_to_frame(ph.velocities.take(j, axis=0), heading)
                 block = np.concatenate([rel, vel, np.ones((len(idx), 1))], axis=1)
                 neigh[:, 5 * slot:5 * slot + 5] = np.where(present[:, None], block, 0.0)
         return [goal, neigh]

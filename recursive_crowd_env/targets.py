@@ -33,8 +33,9 @@ def collision_times(positions, velocities, collision_distance):
 
 def pair_collision_times(positions, velocities, i, j, collision_distance):
     """:func:`collision_times` for the pairs ``(i[k], j[k])`` only, (P,) s; the same values."""
-    d = positions[j] - positions[i]
-    w = velocities[j] - velocities[i]
+    # take: the same rows as fancy indexing, gathered at a fraction of its cost.
+    d = positions.take(j, axis=0) - positions.take(i, axis=0)
+    w = velocities.take(j, axis=0) - velocities.take(i, axis=0)
     a = np.einsum("ij,ij->i", w, w)
     b = 2.0 * np.einsum("ij,ij->i", d, w)
     c = np.einsum("ij,ij->i", d, d) - collision_distance ** 2
