@@ -84,6 +84,22 @@ def _check_config(kwargs: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
+_ZIP_MIN_ROWS = 8
+"""From this many rows on, :func:`_row_slices` zips over column ranges (measured break-even)."""
+
+
+def _row_slices(block: np.ndarray):
+    """Per row of an info block, its ``(position, velocity, trunk velocity, joints, start,
+    goal)`` slices, views into ``block``.
+
+    Zipping over the column ranges makes the views in C, cheaper per row than slicing every row
+    in Python but dearer to set up; both give the same views."""
+    if block.shape[0] < _ZIP_MIN_ROWS:
+        return [(r[0:2], r[2:4], r[4:7], r[7:27], r[27:29], r[29:31]) for r in block]
+    return zip(block[:, 0:2], block[:, 2:4], block[:, 4:7], block[:, 7:27], block[:, 27:29],
+               block[:, 29:31], strict=True)
+
+
 class CrowdParallelEnv(ParallelEnv):
     """Disc-shaped walkers crossing, passing and weaving through each other.
 
@@ -415,11 +431,8 @@ class CrowdParallelEnv(ParallelEnv):
             rows = block.take(dst, axis=0)
             vectors = np.concatenate([rows[:, 4:27], self._seen], axis=1)
             at = (src if every else np.searchsorted(live, src)).tolist()
-            # zip over the column ranges yields each row's slices, made in C: the same views
-            # as slicing every row in Python (which costs more from a few neighbours on).
-            for row, k, p, v, tv, q, s, g, x in zip(
-                    at, dst.tolist(), rows[:, 0:2], rows[:, 2:4], rows[:, 4:7], rows[:, 7:27],
-                    rows[:, 27:29], rows[:, 29:31], vectors, strict=True):
+            for row, k, (p, v, tv, q, s, g), x in zip(at, dst.tolist(), _row_slices(rows),
+                                                      vectors, strict=True):
                 neighbours[row][names[k]] = {
                     "position": p, "heading": heading[k], "velocity": v,
                     "yaw_rate": yaw_rate[k], "trunk_velocity": tv, "joints": q,
@@ -432,17 +445,18 @@ class CrowdParallelEnv(ParallelEnv):
         step, time = self.num_steps, self.num_steps * self.dt
         new_collisions = self._new_collisions
         infos = {}
-        for (a, k, r, h, w, speed, dist_goal, reached, collisions, tgt, t_hit, nb) in zip(
-                self.agents, live.tolist(), block, *columns, neighbours, strict=True):
+        for (a, k, (p, v, tv, q, s, g), h, w, speed, dist_goal, reached, collisions, tgt, t_hit,
+             nb) in zip(self.agents, live.tolist(), _row_slices(block), *columns, neighbours,
+                        strict=True):
             infos[a] = {
-                "position": r[0:2],
+                "position": p,
                 "heading": h,
-                "velocity": r[2:4],
+                "velocity": v,
                 "yaw_rate": w,
-                "trunk_velocity": r[4:7],
-                "joints": r[7:27],
-                "start": r[27:29],
-                "goal": r[29:31],
+                "trunk_velocity": tv,
+                "joints": q,
+                "start": s,
+                "goal": g,
                 "preferred_speed": speed,
                 "distance_to_goal": dist_goal,
                 "goal_reached": reached,
