@@ -92,18 +92,14 @@ class WorldMemory:
         self.step = -1
 
     def update(self, me: str, info: dict) -> None:
-        step = self.step = int(info["step"])
-        tracks = self.tracks
+        self.step = int(info["step"])
         self._push(me, info)
         for name, entry in info.get("neighbours", {}).items():
-            track = tracks.get(name)
-            if track is None:
-                track = tracks[name] = Track(self.capacity)
-            track.push(step, entry)
-        oldest = step - self.capacity
-        stale = [n for n, t in tracks.items() if t.last_step < oldest]
+            self._push(name, entry)
+        oldest = self.step - self.capacity
+        stale = [n for n, t in self.tracks.items() if t.last_step < oldest]
         for name in stale:
-            del tracks[name]
+            del self.tracks[name]
 
     def _push(self, name: str, entry: dict) -> None:
         track = self.tracks.get(name)
