@@ -254,42 +254,41 @@ def _nb_forward_run(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: no 
         a[:, :] = ao
 
 
-def _nb_viterbi_run(aug, k0, v, tmp, log_adv):  # pragma: no cover (numba)
+def _nb_viterbi_run(aug, k0, v, log_adv):  # pragma: no cover (numba)
     """Advance the max-plus state over the frames ``aug[k0:]`` (viterbi_all); v is an
-    (S + 1, M) buffer, row 0 LOG_ZERO padding, rows 1.. delta + log a_ii."""
+    (S + 1, M) buffer, row 0 LOG_ZERO padding, rows 1.. delta + log a_ii. States from the last
+    down, so each row reads its predecessor's value of the previous frame in place."""
     n, s, m = aug.shape
     for k in range(k0, n):
         e = aug[k]
         for i in range(s, 0, -1):
-            vp = v[i - 1]
-            la = log_adv[i - 1]
+            vp, la, vc, ee = v[i - 1], log_adv[i - 1], v[i], e[i - 1]
             for j in range(m):
-                tmp[j] = vp[j] + la[j]
-            vc = v[i]
-            ee = e[i - 1]
-            for j in range(m):
-                vc[j] = max(vc[j], tmp[j]) + ee[j]
+                vc[j] = max(vc[j], vp[j] + la[j]) + ee[j]
 
 
 def _nb_viterbi_paths(e, delta, log_stay, log_adv, states, logprob):  # pragma: no cover
     """Viterbi of K primitives (numba): e (K, T, S) emissions, delta (K, S) their first frame
     (changed in place), log_stay and log_adv (K, S), log_adv[:, 0] = -inf (state 0 is never
     entered by advancing); fills states (K, T) and logprob (K,) (not yet floored at
-    LOG_ZERO). The steps and ties of kernels.viterbi."""
+    LOG_ZERO). The steps and ties of kernels.viterbi; states from the last down and a select
+    instead of a branch, which LLVM vectorises (the branch mispredicted on every other state)."""
     n_models, n, s = e.shape
     advanced = np.zeros((n, s), np.bool_)
     for q in range(n_models):
         dq, eq, ls, la = delta[q], e[q], log_stay[q], log_adv[q]
         for t in range(1, n):
-            for i in range(s - 1, -1, -1):
+            et, adt = eq[t], advanced[t]
+            for i in range(s - 1, 0, -1):
                 stay = dq[i] + ls[i]
-                adv = (dq[i - 1] if i > 0 else 0.0) + la[i]
-                if adv > stay:
-                    advanced[t, i] = True
-                    dq[i] = adv + eq[t, i]
-                else:
-                    advanced[t, i] = False
-                    dq[i] = stay + eq[t, i]
+                adv = dq[i - 1] + la[i]
+                up = adv > stay
+                adt[i] = up
+                dq[i] = (adv if up else stay) + et[i]
+            stay = dq[0] + ls[0]
+            adv = 0.0 + la[0]
+            adt[0] = adv > stay
+            dq[0] = (adv if adv > stay else stay) + et[0]
         cur = 0
         for i in range(1, s):
             if dq[i] > dq[cur]:
@@ -676,10 +675,9 @@ def _viterbi_delta(blocks, log_adv, log_start) -> np.ndarray:
     np.add(blocks[0][0], log_start, out=vt)
     nb = _nb()
     if nb is not None:
-        tmp = np.empty(m)
         log_adv = _writable(log_adv)
         for k, blk in enumerate(blocks):
-            nb["viterbi_run"](_contiguous(blk), 1 if k == 0 else 0, vbuf, tmp, log_adv)
+            nb["viterbi_run"](_contiguous(blk), 1 if k == 0 else 0, vbuf, log_adv)
         return vt
     tmp = np.empty((s, m))
     for frame in _frames(blocks)[1:]:
@@ -801,7 +799,6 @@ def _viterbi_plan_group(library, plan, log_start, nb, cols) -> np.ndarray:
     vt = vbuf[1:]
     if nb is not None:
         log_adv = _writable(log_adv)
-        tmp = np.empty(m)
     else:
         tmp = np.empty((s, m))
     first = True
@@ -811,7 +808,7 @@ def _viterbi_plan_group(library, plan, log_start, nb, cols) -> np.ndarray:
             np.add(blk[0], log_start, out=vt)
             first, k0 = False, 1
         if nb is not None:
-            nb["viterbi_run"](blk, k0, vbuf, tmp, log_adv)
+            nb["viterbi_run"](blk, k0, vbuf, log_adv)
             continue
         for frame in blk[k0:]:
             np.add(vbuf[:-1], log_adv, out=tmp)
