@@ -88,6 +88,7 @@ class Response:
     loglik: float                    # forward log-likelihood; Viterbi score for a fallback
     partner_path: np.ndarray         # (H, 2) the partner's path this walker expected
     partner_primitive: int | None    # the primitive it expected the partner to use
+    side: int = 0                    # where the plan steps: +1 left, -1 right, 0 neither
 
 
 class RecursiveReasoner:
@@ -172,9 +173,9 @@ class RecursiveReasoner:
             k = self._choose(gaps, np.array([s for _, s in options]), side)
             if k > 0:
                 m = ranked[k - 1]
-                best, loglik, plan = m, float(scores[m]), plans[k]
+                best, loglik, plan, plan_side = m, float(scores[m]), plans[k], options[k][1]
         return Response(plan=plan, primitive=best, loglik=loglik, partner_path=partner_pos,
-                        partner_primitive=partner_primitive)
+                        partner_primitive=partner_primitive, side=plan_side)
 
     def _plan(self, m: int, state: int) -> tuple[np.ndarray, int]:
         """Trunk commands (H, 3) primitive ``m`` generates from node ``state`` on (read-only),
@@ -411,6 +412,7 @@ class RecursiveLevelPolicy(BasePolicy):
             self.reasoner.rng = self.rng
         self.memory = WorldMemory(self.window)
         self.plan: np.ndarray | None = None
+        self.plan_side = 0
         self.plan_step = 0
         self.target: str | None = None
         self.anchors: dict[str, np.ndarray] = {}
@@ -579,9 +581,9 @@ class RecursiveLevelPolicy(BasePolicy):
         # the new one here. The measured tables are with this rule.)
         side = None
         if self.plan is not None:
-            side = int(self.reasoner._side(self.plan)) or None
+            side = self.plan_side or None
         response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side)
-        self.plan = response.plan
+        self.plan, self.plan_side = response.plan, response.side
         self.plan_step = step
         self.committed_until = step + int(round(self.commitment / DT))
         labels = self.reasoner.library.labels

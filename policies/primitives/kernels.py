@@ -254,6 +254,59 @@ def _nb_forward_run(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: no 
         a[:, :] = ao
 
 
+def _nb_forward_column(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: no cover
+    """_nb_forward_run for a single primitive (M = 1): the same arithmetic with the state
+    loop innermost, which is then contiguous and vectorises (the exp polynomial is a chain of
+    13 dependent multiply-adds, so across 1-3 columns the loop waits on it; about 4x faster
+    for one column)."""
+    n, s, m = aug.shape
+    qb = np.empty(s + 1)
+    kb = np.empty(s + 1, np.int64)
+    fb = kb.view(np.float64)
+    vo, ao, vn, an = v, a, v2, a2
+    flips = 0
+    for k in range(k0, n):
+        e = aug[k]
+        for j in range(m):
+            for i in range(1, s + 1):
+                q = min(max(vo[i - 1, j] + log_adv[i - 1, j] - vo[i, j], -_CLIP), _CLIP)
+                kf = math.floor(q * _LOG2E + 0.5)
+                r = (q - kf * _LN2_HI) - kf * _LN2_LO
+                p = _T13 * r + _T12
+                p = p * r + _T11
+                p = p * r + _T10
+                p = p * r + _T9
+                p = p * r + _T8
+                p = p * r + _T7
+                p = p * r + _T6
+                p = p * r + _T5
+                p = p * r + _T4
+                p = p * r + _T3
+                p = p * r + _T2
+                p = p * r + 1.0
+                qb[i] = p * r + 1.0
+                kb[i] = (np.int64(kf) + 1023) << 52
+            for i in range(1, s + 1):
+                big_q = qb[i] * fb[i]
+                adv = vo[i - 1, j] + log_adv[i - 1, j]
+                an[i, j] = (ao[i, j] + big_q * ao[i - 1, j]) / max(big_q, 1.0)
+                vn[i, j] = max(vo[i, j], adv) + e[i - 1, j]
+        t = t0 + k
+        if t % _CHUNK == 0 and t + 1 < n_total:
+            for i in range(1, s + 1):
+                for j in range(m):
+                    if an[i, j] > 0:
+                        vn[i, j] += math.log(an[i, j])
+                        an[i, j] = 1.0
+                    else:
+                        an[i, j] = 0.0
+        vo, ao, vn, an = vn, an, vo, ao
+        flips += 1
+    if flips % 2:
+        v[:, :] = vo
+        a[:, :] = ao
+
+
 def _nb_viterbi_run(aug, k0, v, log_adv):  # pragma: no cover (numba)
     """Advance the max-plus state over the frames ``aug[k0:]`` (viterbi_all); v is an
     (S + 1, M) buffer, row 0 LOG_ZERO padding, rows 1.. delta + log a_ii. States from the last
@@ -301,7 +354,8 @@ def _nb_viterbi_paths(e, delta, log_stay, log_adv, states, logprob):  # pragma: 
             states[q, t - 1] = cur
 
 
-_NUMBA_SOURCES = {"forward_run": _nb_forward_run, "viterbi_run": _nb_viterbi_run,
+_NUMBA_SOURCES = {"forward_run": _nb_forward_run, "forward_column": _nb_forward_column,
+                  "viterbi_run": _nb_viterbi_run,
                   "viterbi_paths": _nb_viterbi_paths}
 
 
@@ -583,6 +637,10 @@ def _forward(blocks, n_frames: int, log_adv, log_stay, log_start, alpha0) -> np.
             np.add(blk[0], log_start, out=vt)
             at[:] = alpha0
             k0 = 1
+        if nb is not None and m <= _FEW_COLUMNS:
+            _forward_columns(nb, blk, k0, t0, n_frames, vbuf, abuf, log_adv)
+            t0 += blk.shape[0]
+            continue
         if nb is not None:
             nb["forward_run"](_contiguous(blk), k0, t0, n_frames, vbuf, abuf, vbuf2, abuf2,
                               log_adv)
@@ -610,6 +668,22 @@ def _forward(blocks, n_frames: int, log_adv, log_stay, log_start, alpha0) -> np.
     reached = at > 0
     v = np.where(reached, np.log(np.where(reached, at, 1.0)) + delta, LOG_ZERO)
     return _logsumexp_floor(v)
+
+
+_FEW_COLUMNS = 4  # recognise's candidates (1-3 on six_agents) run one primitive at a time
+
+
+def _forward_columns(nb, blk, k0, t0, n_frames, vbuf, abuf, log_adv) -> None:
+    """nb forward_run over the frames ``blk[k0:]`` one primitive (column) at a time, through
+    the kernel for a single column; the same numbers."""
+    for j in range(blk.shape[2]):
+        col = slice(j, j + 1)
+        v, a = vbuf[:, col].copy(), abuf[:, col].copy()
+        v2, a2 = np.empty_like(v), np.empty_like(a)
+        v2[0], a2[0] = LOG_ZERO, 0.0
+        nb["forward_column"](_contiguous(blk[:, :, col]), k0, t0, n_frames, v, a, v2, a2,
+                             _writable(log_adv[:, col]))
+        vbuf[:, col], abuf[:, col] = v, a
 
 
 def _logsumexp_floor(v: np.ndarray) -> np.ndarray:
