@@ -169,6 +169,10 @@ class HmmlearnScoring:
 
     @staticmethod
     def _dense(library, X, mask):
+        from policies.primitives.kernels import EmissionFeatures
+
+        if isinstance(X, EmissionFeatures):  # the reasoner's features: score their sequence
+            X, mask = X.sequence, X.mask
         x = np.asarray(X, dtype=float)
         if mask is None:
             return x, None

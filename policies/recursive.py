@@ -144,12 +144,13 @@ class RecursiveReasoner:
     def respond(self, walker: View, other: View, level: int, side: int | None = None) -> Response:
         """What ``walker`` does at ``level`` >= 1 about ``other``; ``side`` (+1 left, -1
         right), the side a response already under way steps to, is kept where it can be."""
-        from .primitives.kernels import recognise, viterbi_many
+        from .primitives.kernels import emission_features, recognise, viterbi_many
 
         partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1)
         x, mask, n_observed = self.sequence(walker, other, partner_pos, partner_head)
+        features = emission_features(self.library, x, mask)
         # = argmax of forward_loglik and viterbi of it, without the forward of every primitive
-        found = recognise(self.library, x, mask=mask, start="uniform")
+        found = recognise(self.library, features, start="uniform")
         self.recognitions += 1
         best, loglik = found.primitive, found.loglik
         plan, plan_side = self._plan(best, int(found.states[n_observed - 1]))
@@ -164,7 +165,7 @@ class RecursiveReasoner:
             scores = found.viterbi_scores
             ranked = [m for m in np.argsort(-scores, kind="stable")[:self.candidates].tolist()
                       if m != best]
-            paths = viterbi_many(self.library, ranked, x, mask=mask, start="uniform")
+            paths = viterbi_many(self.library, ranked, features, start="uniform")
             options = [(plan, plan_side)] + [self._plan(m, int(states[n_observed - 1]))
                                              for m, (_, states) in zip(ranked, paths,
                                                                        strict=True)]
@@ -242,7 +243,9 @@ class RecursiveReasoner:
         n = min(own.shape[-2], len(partner_path))
         if n == 0:
             return np.full(own.shape[:-2], np.inf) if own.ndim > 2 else np.inf
-        gaps = np.min(np.linalg.norm(own[..., :n, :] - partner_path[:n], axis=-1), axis=-1)
+        d = own[..., :n, :] - partner_path[:n]
+        # the distances np.linalg.norm(d, axis=-1) gives, bit for bit, in a third of the time
+        gaps = np.min(np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]), axis=-1)
         return gaps if own.ndim > 2 else float(gaps)
 
     def sequence(self, walker: View, other: View, partner_pos, partner_head):

@@ -249,6 +249,40 @@ def test_recognise_is_argmax_of_forward(floored, backend):
     assert K.recognise(floored, *seqs[-1]).candidates == floored.n_primitives
 
 
+@pytest.mark.parametrize("backend", BACKENDS, indirect=True)
+def test_emission_features_give_what_the_sequence_gives(floored, shipped, backend):
+    """recognise and viterbi_many on EmissionFeatures computed once: the numbers of passing
+    the sequence and its mask to each (the reasoner computes the features once per response);
+    features belong to their library and carry their mask."""
+    rng = np.random.default_rng(11)
+    seqs = [level1(floored, rng), level1(floored, rng, partial=True),
+            (rng.normal(size=(40, floored.n_dims)), None),
+            (np.zeros((20, floored.n_dims)), np.zeros((20, floored.n_dims), bool))]
+    for x, mask in seqs:
+        features = K.emission_features(floored, x, mask)
+        assert len(features) == len(x)
+        for start in ("uniform", "first"):
+            want = K.recognise(floored, x, mask=mask, start=start)
+            got = K.recognise(floored, features, start=start)
+            assert (got.primitive, got.loglik, got.viterbi, got.candidates) == \
+                (want.primitive, want.loglik, want.viterbi, want.candidates)
+            np.testing.assert_array_equal(got.states, want.states)
+            np.testing.assert_array_equal(got.viterbi_scores, want.viterbi_scores)
+            ms = [int(m) for m in np.argsort(-want.viterbi_scores, kind="stable")[:8]]
+            for (lp_f, path_f), (lp_x, path_x) in zip(
+                    K.viterbi_many(floored, ms, features, start=start),
+                    K.viterbi_many(floored, ms, x, mask=mask, start=start), strict=True):
+                assert lp_f == lp_x
+                np.testing.assert_array_equal(path_f, path_x)
+    features = K.emission_features(floored, *seqs[0])
+    with pytest.raises(ValueError, match="another library"):
+        K.recognise(shipped, features)
+    with pytest.raises(ValueError, match="carry their mask"):
+        K.viterbi_many(floored, [0], features, mask=seqs[0][1])
+    with pytest.raises(TypeError, match="recognise and viterbi_many only"):
+        K.forward_loglik(floored, features)
+
+
 # ------------------------------------------------------------------ decisions
 
 
@@ -270,6 +304,8 @@ def test_episode_with_and_without_pruning_agrees():
     from benchmarks.perf import _level_policies, run_decisions
 
     def full(library, X, mask=None, start="uniform"):
+        if isinstance(X, K.EmissionFeatures):  # what the reasoner passes
+            X, mask = X.sequence, X.mask
         scores = K.forward_loglik(library, X, mask=mask, start=start)
         best = int(np.argmax(scores))
         lp, states = K.viterbi(library, best, X, mask=mask, start=start)

@@ -52,6 +52,10 @@ frames and 30 states) can hold the forward maximum. On the decisions of ``six_ag
 eleven, and the forward over the few candidates runs in log space (``np.logaddexp``, three
 calls per frame on a few columns; the numba backend runs its forward on them).
 
+Several calls on one sequence: :func:`emission_features` computes its per-frame features (the
+GEMMs' left operand) once, and :func:`recognise` and :func:`viterbi_many` take them in place of
+``X`` and ``mask`` (the reasoner scores every primitive, then traces the next best ones).
+
 Emissions in chunks: for an ``X`` array, ``recognise`` (both backends) and ``forward_loglik``
 (numba) compute the emissions 16 frames at a time into one reused buffer and consume them while
 they are in cache, wherever the run's parameter matrix is at most 1 MB (the few dims of the
@@ -87,10 +91,12 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BACKENDS",
+    "EmissionFeatures",
     "Emissions",
     "Recognition",
     "SlidingEmissions",
     "backend",
+    "emission_features",
     "emission_loglik",
     "emissions",
     "forward_loglik",
@@ -407,6 +413,8 @@ def _runs(mask, n_frames: int, n_dims: int):
 
 
 def _check_x(library: PrimitiveLibrary, X) -> np.ndarray:
+    if isinstance(X, EmissionFeatures):
+        raise TypeError("EmissionFeatures are taken by recognise and viterbi_many only")
     x = np.asarray(X, dtype=np.float64)
     if x.ndim != 2 or x.shape[1] != library.n_dims:
         raise ValueError(f"X has shape {x.shape}, expected (T, {library.n_dims})")
@@ -509,6 +517,53 @@ class Emissions:
 def emissions(library: PrimitiveLibrary, X, mask=None) -> Emissions:
     """Emissions of the (T, D) sequence ``X`` for every state of every primitive."""
     return Emissions(library, _augmented(library, X, mask, stay=True))
+
+
+class EmissionFeatures:
+    """The per-frame features of one (T, D) sequence (with its mask) for the emission GEMMs
+    of one library, computed once for several kernel calls on that sequence: pass it as ``X``,
+    without ``mask``, to :func:`recognise` and :func:`viterbi_many` (the reasoner scores every
+    primitive, then the paths of the next best ones on the same sequence). Build with
+    :func:`emission_features`; the results are those of passing ``X`` and ``mask``."""
+
+    def __init__(self, library: PrimitiveLibrary, X, mask=None):
+        self.library = library
+        self.sequence, self.mask = X, mask  # what they were computed from (not copied)
+        self.n_frames = int(np.shape(X)[0])
+        self._plans = {True: _emission_plan(library, X, mask, stay=True)}
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def plan(self, stay: bool):
+        """The emission plan (see ``_emission_plan``) with log a_ii folded in or not."""
+        hit = self._plans.get(stay)
+        if hit is None:
+            hit = []
+            for a, b, feats, rows in self._plans[True]:
+                if feats is not None:
+                    feats = feats.copy()
+                    feats[:, -1] = 0.0  # the stay flag, the last feature of every layout
+                hit.append((a, b, feats, rows))
+            self._plans[stay] = hit
+        return hit
+
+
+def emission_features(library: PrimitiveLibrary, X, mask=None) -> EmissionFeatures:
+    """:class:`EmissionFeatures` of the (T, D) sequence ``X`` (``mask`` as in
+    :func:`forward_loglik`)."""
+    return EmissionFeatures(library, X, mask)
+
+
+def _plan_of(library: PrimitiveLibrary, X, mask, stay: bool):
+    """The emission plan and frame count of an array ``X`` or of :class:`EmissionFeatures`."""
+    if isinstance(X, EmissionFeatures):
+        if X.library is not library:
+            raise ValueError("these EmissionFeatures were computed for another library")
+        if mask is not None:
+            raise ValueError("EmissionFeatures carry their mask; pass mask=None")
+        return X.plan(stay), X.n_frames
+    return _emission_plan(library, X, mask, stay), int(np.shape(X)[0])
 
 
 def emission_loglik(library: PrimitiveLibrary, X, mask=None) -> np.ndarray:
@@ -805,8 +860,7 @@ def recognise(library: PrimitiveLibrary, X, mask=None, start: str = "uniform") -
     if not _is_emissions(X):
         # the Viterbi scores from emissions computed a few frames at a time (they stay in cache:
         # the whole (T, S, M) array is 12 MB for 250 frames), then the candidates' emissions
-        plan = _emission_plan(library, X, mask, stay=True)
-        n_frames = int(np.shape(X)[0])
+        plan, n_frames = _plan_of(library, X, mask, stay=True)
         if n_frames == 0:
             raise ValueError("recognise needs at least one frame")
         vit = _viterbi_plan(library, plan, log_start, nb)
@@ -980,10 +1034,9 @@ def viterbi_many(library: PrimitiveLibrary, ms, X, mask=None, start: str = "unif
         return []
     if _is_emissions(X):
         return [viterbi(library, m, X, mask=mask, start=start) for m in ms]
-    n_frames = int(np.shape(X)[0])
+    plan, n_frames = _plan_of(library, X, mask, stay=False)
     if n_frames == 0:
         raise ValueError("viterbi needs at least one frame")
-    plan = _emission_plan(library, X, mask, stay=False)
     e = _apply_plan(library, plan, n_frames, False, cols=ms)
     return _viterbi_paths(library, ms, e, start)
 
