@@ -22,7 +22,7 @@ from importlib import resources
 
 import numpy as np
 
-from .prediction import straight_line
+from .prediction import straight_lines
 from .recursive import SELF, RecursiveLevelPolicy
 
 ESTIMATORS = ("threshold", "bayes")
@@ -128,23 +128,36 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
     def _update_estimates(self, info, step) -> None:
         window = self.estimate_window
         names = list(info.get("neighbours", {}))
-        for name in names:
-            track = self.memory.tracks[name]
+        tracks = [self.memory.tracks[name] for name in names]
+        scored = []  # (name, predictions made a window ago, the path observed since)
+        for name, track in zip(names, tracks, strict=True):
             stored = self._predictions.setdefault(name, {})
             past = stored.pop(step - window, None)
             if past is not None and track.count >= window + 1 and \
                     track.steps[track.count - window - 1] == step - window:
-                actual = track.positions[track.count - window:track.count]
-                self._score(name, past, actual, step)
-            stored[step] = self._predict_levels(name, track)
-            for old in [s for s in stored if s <= step - window]:
-                del stored[old]
+                scored.append((name, past, track.positions[track.count - window:track.count]))
+        if scored:
+            # one array operation for every walker in range (the numbers of one per walker)
+            gaps = np.stack([past[0] for _, past, _ in scored]) - \
+                np.stack([actual for _, _, actual in scored])
+            errors = np.hypot(gaps[..., 0], gaps[..., 1]).mean(axis=-1).tolist()
+            for (name, past, actual), error in zip(scored, errors, strict=True):
+                self._score(name, past, actual, step, error)
+        if names:
+            level0 = straight_lines(np.array([t.positions[t.count - 1] for t in tracks]),
+                                    np.array([t.velocities[t.count - 1] for t in tracks]),
+                                    window)
+            for name, cv in zip(names, level0, strict=True):
+                stored = self._predictions[name]
+                stored[step] = self._predict_levels(name, cv)
+                for old in [s for s in stored if s <= step - window]:
+                    del stored[old]
         for name in [n for n in self._predictions if n not in names]:
             del self._predictions[name]
 
-    def _predict_levels(self, name, track) -> list[np.ndarray]:
-        cv = straight_line(track.positions[track.count - 1], track.velocities[track.count - 1],
-                           self.estimate_window)
+    def _predict_levels(self, name, cv) -> list[np.ndarray]:
+        """The paths predicted for ``name`` over the next window, at level 0 (``cv``, straight
+        on) and, for the Bayesian estimator's target, at every level up to ``max_level``."""
         if self.estimator == "threshold" or name != self.target:
             return [cv]
         paths = [cv]
@@ -153,8 +166,10 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
             paths.append(path[:self.estimate_window])
         return paths
 
-    def _score(self, name, past, actual, step) -> None:
-        error = float(np.hypot(*(past[0] - actual).T).mean())
+    def _score(self, name, past, actual, step, error: float) -> None:
+        """Update the estimate of ``name`` from the paths predicted a window ago (``past``),
+        the path observed since (``actual``) and the mean distance of the level-0 one to it
+        (``error``, m)."""
         window = [step - self.estimate_window, step]
         self.errors.append((step, name, error))
         if self.estimator == "threshold" or len(past) == 1:
