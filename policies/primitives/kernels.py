@@ -174,6 +174,10 @@ def _load_numba():
             # "contract" lets LLVM fuse multiply-adds (FMA: one rounding instead of two, about
             # a third off the forward recursion here); no other fast-math liberty is taken.
             jit = numba.njit(cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
+            # the kernels' helpers, compiled into each caller (as if written out there)
+            global _nb_exp_split, _nb_fold
+            inline = numba.njit(inline="always", cache=True)
+            _nb_exp_split, _nb_fold = inline(_nb_exp_split), inline(_nb_fold)
             _numba_kernels = {name: jit(fn) for name, fn in _NUMBA_SOURCES.items()}
     return _numba_kernels
 
@@ -199,6 +203,40 @@ _T2, _T3, _T4, _T5, _T6, _T7, _T8, _T9, _T10, _T11, _T12, _T13 = (
     1.0 / math.factorial(k) for k in range(2, 14))
 
 
+def _nb_exp_split(x):  # pragma: no cover (numba; inlined into the forward kernels)
+    """exp of ``x`` clipped to [-_CLIP, _CLIP] as a factor in [0.7, 1.42) and the bits of a
+    float64 2^k (their product is the exp): the reduction and polynomial above."""
+    q = min(max(x, -_CLIP), _CLIP)
+    kf = math.floor(q * _LOG2E + 0.5)
+    r = (q - kf * _LN2_HI) - kf * _LN2_LO
+    p = _T13 * r + _T12
+    p = p * r + _T11
+    p = p * r + _T10
+    p = p * r + _T9
+    p = p * r + _T8
+    p = p * r + _T7
+    p = p * r + _T6
+    p = p * r + _T5
+    p = p * r + _T4
+    p = p * r + _T3
+    p = p * r + _T2
+    p = p * r + 1.0
+    return p * r + 1.0, (np.int64(kf) + 1023) << 52
+
+
+def _nb_fold(v, a):  # pragma: no cover (numba; inlined into the forward kernels)
+    """Fold the linear factors ``a`` (rows 1..) into the log references ``v``: reached states
+    get log(a) added and a = 1, unreached ones a = 0 (every _CHUNK frames)."""
+    s1, m = v.shape
+    for i in range(1, s1):
+        for j in range(m):
+            if a[i, j] > 0:
+                v[i, j] += math.log(a[i, j])
+                a[i, j] = 1.0
+            else:
+                a[i, j] = 0.0
+
+
 def _nb_forward_run(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: no cover (numba)
     """Advance the forward state over the frames ``aug[k0:]`` (global index ``t0 + k``): the
     recursion of forward_loglik, one pass over (S, M) per frame. v, a (and the scratch v2, a2)
@@ -222,23 +260,7 @@ def _nb_forward_run(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: no 
             ann = an[i]
             ee = e[i - 1]
             for j in range(m):
-                q = min(max(vp[j] + la[j] - vc[j], -_CLIP), _CLIP)
-                kf = math.floor(q * _LOG2E + 0.5)
-                r = (q - kf * _LN2_HI) - kf * _LN2_LO
-                p = _T13 * r + _T12
-                p = p * r + _T11
-                p = p * r + _T10
-                p = p * r + _T9
-                p = p * r + _T8
-                p = p * r + _T7
-                p = p * r + _T6
-                p = p * r + _T5
-                p = p * r + _T4
-                p = p * r + _T3
-                p = p * r + _T2
-                p = p * r + 1.0
-                qb[j] = p * r + 1.0
-                kb[j] = (np.int64(kf) + 1023) << 52
+                qb[j], kb[j] = _nb_exp_split(vp[j] + la[j] - vc[j])
             for j in range(m):
                 big_q = qb[j] * fb[j]
                 adv = vp[j] + la[j]
@@ -246,13 +268,7 @@ def _nb_forward_run(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: no 
                 vnn[j] = max(vc[j], adv) + ee[j]
         t = t0 + k
         if t % _CHUNK == 0 and t + 1 < n_total:
-            for i in range(1, s + 1):
-                for j in range(m):
-                    if an[i, j] > 0:
-                        vn[i, j] += math.log(an[i, j])
-                        an[i, j] = 1.0
-                    else:
-                        an[i, j] = 0.0
+            _nb_fold(vn, an)
         vo, ao, vn, an = vn, an, vo, ao
         flips += 1
     if flips % 2:
@@ -275,23 +291,7 @@ def _nb_forward_column(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: 
         e = aug[k]
         for j in range(m):
             for i in range(1, s + 1):
-                q = min(max(vo[i - 1, j] + log_adv[i - 1, j] - vo[i, j], -_CLIP), _CLIP)
-                kf = math.floor(q * _LOG2E + 0.5)
-                r = (q - kf * _LN2_HI) - kf * _LN2_LO
-                p = _T13 * r + _T12
-                p = p * r + _T11
-                p = p * r + _T10
-                p = p * r + _T9
-                p = p * r + _T8
-                p = p * r + _T7
-                p = p * r + _T6
-                p = p * r + _T5
-                p = p * r + _T4
-                p = p * r + _T3
-                p = p * r + _T2
-                p = p * r + 1.0
-                qb[i] = p * r + 1.0
-                kb[i] = (np.int64(kf) + 1023) << 52
+                qb[i], kb[i] = _nb_exp_split(vo[i - 1, j] + log_adv[i - 1, j] - vo[i, j])
             for i in range(1, s + 1):
                 big_q = qb[i] * fb[i]
                 adv = vo[i - 1, j] + log_adv[i - 1, j]
@@ -299,13 +299,7 @@ def _nb_forward_column(aug, k0, t0, n_total, v, a, v2, a2, log_adv):  # pragma: 
                 vn[i, j] = max(vo[i, j], adv) + e[i - 1, j]
         t = t0 + k
         if t % _CHUNK == 0 and t + 1 < n_total:
-            for i in range(1, s + 1):
-                for j in range(m):
-                    if an[i, j] > 0:
-                        vn[i, j] += math.log(an[i, j])
-                        an[i, j] = 1.0
-                    else:
-                        an[i, j] = 0.0
+            _nb_fold(vn, an)
         vo, ao, vn, an = vn, an, vo, ao
         flips += 1
     if flips % 2:
