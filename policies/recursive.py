@@ -77,6 +77,7 @@ class View:
     window: Window
     anchor: np.ndarray
     goal: np.ndarray
+    preferred_speed: float | None = None
 
 
 @dataclass
@@ -110,7 +111,7 @@ class RecursiveReasoner:
 
     def __init__(self, library, horizon=150, predictor="constant_velocity",
                  recognition_dims="velocity_partner", synthesis="expected", rng=None,
-                 candidates=8, clearance=COLLISION_DISTANCE + 0.1):
+                 candidates=8, clearance=COLLISION_DISTANCE + 0.1, maneuver_deviation=None):
         if getattr(library, "frame", "reference") != "reference":
             raise ValueError(f"the reference policies need a library built in the 'reference' "
                              f"frame; this one was built in {library.frame!r}")
@@ -125,14 +126,34 @@ class RecursiveReasoner:
         self.predictor = make_predictor(predictor, library=library)
         self.candidates = max(1, int(candidates))
         self.clearance = float(clearance)
+        self.maneuver_deviation = None if maneuver_deviation is None else float(maneuver_deviation)
         self.recognitions = 0
         self._plans = _plan_cache(library, self.horizon) if synthesis == "expected" else None
 
     # -- recursion -----------------------------------------------------------------------
-    def predict(self, walker: View, other: View, level: int):
+    def maneuvering(self, walker: View) -> bool:
+        """Whether ``walker`` is seen in the middle of a maneuver: its velocity differs from
+        the one straight at its goal at its preferred speed by more than
+        ``maneuver_deviation`` m/s (never when that is None or the speed is unknown)."""
+        if self.maneuver_deviation is None or walker.preferred_speed is None:
+            return False
+        w = walker.window
+        delta = walker.goal - w.positions[-1]
+        norm = float(np.hypot(*delta))
+        if norm < 1e-9:
+            return False
+        wanted = delta / norm * walker.preferred_speed
+        return float(np.hypot(*(w.velocities[-1] - wanted))) > self.maneuver_deviation
+
+    def predict(self, walker: View, other: View, level: int, keep_maneuver: bool = False):
         """The path (positions (H, 2), headings (H,)) ``walker`` takes at ``level`` when its
-        partner is ``other``, and the primitive it would use (None at level 0)."""
-        if level <= 0:
+        partner is ``other``, and the primitive it would use (None at level 0).
+
+        ``keep_maneuver`` (the recursion's models of a partner): a walker at level >= 1 seen
+        in the middle of a maneuver (:meth:`maneuvering`) is predicted to keep it over the
+        horizon, as a committed walker does, rather than to decide afresh; its level-0
+        prediction (it keeps doing what it does)."""
+        if level <= 0 or (keep_maneuver and self.maneuvering(walker)):
             positions, headings = self.predictor.predict(walker.window, self.horizon)
             return positions, headings, None
         response = self.respond(walker, other, level)
@@ -146,7 +167,8 @@ class RecursiveReasoner:
         right), the side a response already under way steps to, is kept where it can be."""
         from .primitives.kernels import emission_features, recognise, viterbi_many
 
-        partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1)
+        partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1,
+                                                                    keep_maneuver=True)
         x, mask, n_observed = self.sequence(walker, other, partner_pos, partner_head)
         features = emission_features(self.library, x, mask)
         # = argmax of forward_loglik and viterbi of it, without the forward of every primitive
@@ -349,6 +371,10 @@ class RecursiveLevelPolicy(BasePolicy):
             selection.
         reconsider_time: a committed response is reconsidered when its own predicted path
             still meets the target's within this time, s (0: never).
+        crossing_reconsider_time: the same in a crossing (paths 30-150 deg apart), s (None:
+            ``reconsider_time``). Two walkers crossing that both pass behind each other turn
+            towards each other's backs and converge; their plans still meeting a second ahead
+            is when a commitment has failed, and 0.5 s is then too late to recover.
         candidates: best-scoring primitives a response may fall back on when the recognised
             one's plan does not clear the target's predicted path (1: the paper's argmax).
         clearance: centre-to-centre distance (m) a plan must keep from the target's predicted
@@ -361,6 +387,10 @@ class RecursiveLevelPolicy(BasePolicy):
             straight" happens inside one encounter. A reconsidered response otherwise keeps
             its level.
         give_way_patience: s, see ``give_way_rule``.
+        maneuver_deviation: m/s; at level >= 2, a partner (or, deeper in the recursion, this
+            walker) whose velocity differs by more than this from straight at its goal at its
+            preferred speed is modelled as keeping its maneuver (its level-0 prediction)
+            rather than as deciding afresh at its level (None: always afresh, the paper's).
     """
 
     def __init__(self, level: int = 1, library=None, window: int = 100, horizon: int = 150,
@@ -369,7 +399,9 @@ class RecursiveLevelPolicy(BasePolicy):
                  variance_floor=None, synthesis: str = "expected",
                  safety_distance: float = COLLISION_DISTANCE, reconsider_time: float = 0.5,
                  candidates: int = 8, clearance: float = COLLISION_DISTANCE + 0.1,
-                 give_way_rule: bool = True, give_way_patience: float = 0.5):
+                 give_way_rule: bool = True, give_way_patience: float = 0.5,
+                 maneuver_deviation: float | None = 0.2,
+                 crossing_reconsider_time: float | None = 1.0):
         super().__init__()
         if isinstance(level, bool) or int(level) != level or not 0 <= level <= 4:
             raise ValueError(f"level must be an integer in 0..4, got {level!r}")
@@ -387,10 +419,13 @@ class RecursiveLevelPolicy(BasePolicy):
         self.commitment = float(commitment)
         self.safety_distance = float(safety_distance)
         self.reconsider_time = float(reconsider_time)
+        self.crossing_reconsider_time = self.reconsider_time if crossing_reconsider_time is None \
+            else float(crossing_reconsider_time)
         self.give_way_rule = bool(give_way_rule)
         self.give_way_patience = float(give_way_patience)
         self._options = dict(predictor=predictor, recognition_dims=recognition_dims,
-                             synthesis=synthesis, candidates=candidates, clearance=clearance)
+                             synthesis=synthesis, candidates=candidates, clearance=clearance,
+                             maneuver_deviation=maneuver_deviation)
         self._library = library
         self._variance_floor = variance_floor
         self.reasoner: RecursiveReasoner | None = None
@@ -474,6 +509,16 @@ class RecursiveLevelPolicy(BasePolicy):
             self._raised_since = step
         return angle < 0 or step - self._raised_since >= round(self.give_way_patience / DT)
 
+    def _reconsider_time(self, target: str) -> float:
+        """How close (s) a predicted collision with ``target`` must be to reconsider a
+        committed response: ``crossing_reconsider_time`` in a crossing (paths 30-150 deg
+        apart), else ``reconsider_time``."""
+        if self.crossing_reconsider_time == self.reconsider_time:
+            return self.reconsider_time
+        angle = abs(self._crossing_angle(target))
+        crossing = np.deg2rad(30) < angle < np.deg2rad(150)
+        return self.crossing_reconsider_time if crossing else self.reconsider_time
+
     def level_for(self, target: str, info: dict) -> int:
         """The level to act at against ``target`` (fixed here; estimated by a subclass)."""
         return self.level
@@ -483,7 +528,8 @@ class RecursiveLevelPolicy(BasePolicy):
         anchor = self.anchors.get(name)
         if anchor is None:
             anchor = track.positions[track.count - 1].copy()
-        return View(track.window(self.window), anchor, np.asarray(track.goal, float))
+        return View(track.window(self.window), anchor, np.asarray(track.goal, float),
+                    track.preferred_speed)
 
     def intended_path(self, info) -> np.ndarray:
         """Own positions (H, 2) over the horizon if no new decision is taken: the rest of the
@@ -553,7 +599,7 @@ class RecursiveLevelPolicy(BasePolicy):
             return
         committed = target == self.target and step < self.committed_until
         escalates = committed and self._escalates(target, info, step)
-        if committed and not t_hit < self.reconsider_time and not escalates:
+        if committed and not t_hit < self._reconsider_time(target) and not escalates:
             # The plan is kept, but what the walker now thinks of its target is still news.
             fields = self._estimate_fields(target)
             if self.explanation is not None and any(
