@@ -16,6 +16,7 @@ walker was when the encounter began: the line from there towards the walker's go
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -386,7 +387,10 @@ class RecursiveLevelPolicy(BasePolicy):
             :meth:`_escalates`); this is how the paper's "A yields, B sees it and keeps
             straight" happens inside one encounter. A reconsidered response otherwise keeps
             its level.
-        give_way_patience: s, see ``give_way_rule``.
+        give_way_patience: s, see ``give_way_rule``; infinite (the default): a walker whose
+            target comes from its right keeps giving way until its commitment ends (six
+            walkers, case 2: estimation accuracy 64 % with 0.5 s, 74 % with this, collisions
+            1 % with both, 100 seeds).
         maneuver_deviation: m/s; at level >= 2, a partner (or, deeper in the recursion, this
             walker) whose velocity differs by more than this from straight at its goal at its
             preferred speed is modelled as keeping its maneuver (its level-0 prediction)
@@ -399,7 +403,7 @@ class RecursiveLevelPolicy(BasePolicy):
                  variance_floor=None, synthesis: str = "expected",
                  safety_distance: float = COLLISION_DISTANCE, reconsider_time: float = 0.5,
                  candidates: int = 8, clearance: float = COLLISION_DISTANCE + 0.1,
-                 give_way_rule: bool = True, give_way_patience: float = 0.5,
+                 give_way_rule: bool = True, give_way_patience: float = math.inf,
                  maneuver_deviation: float | None = 0.2,
                  crossing_reconsider_time: float | None = 1.0):
         super().__init__()
@@ -422,6 +426,8 @@ class RecursiveLevelPolicy(BasePolicy):
         self.crossing_reconsider_time = self.reconsider_time if crossing_reconsider_time is None \
             else float(crossing_reconsider_time)
         self.give_way_rule = bool(give_way_rule)
+        if not give_way_patience >= 0:
+            raise ValueError(f"give_way_patience must be >= 0 s, got {give_way_patience!r}")
         self.give_way_patience = float(give_way_patience)
         self._options = dict(predictor=predictor, recognition_dims=recognition_dims,
                              synthesis=synthesis, candidates=candidates, clearance=clearance,
@@ -507,7 +513,8 @@ class RecursiveLevelPolicy(BasePolicy):
             return False
         if self._raised_since is None:
             self._raised_since = step
-        return angle < 0 or step - self._raised_since >= round(self.give_way_patience / DT)
+        return angle < 0 or (math.isfinite(self.give_way_patience) and
+                             step - self._raised_since >= round(self.give_way_patience / DT))
 
     def _reconsider_time(self, target: str) -> float:
         """How close (s) a predicted collision with ``target`` must be to reconsider a
