@@ -442,6 +442,9 @@ class DecisionProbe:
         if not responded:
             return
         self.log["responded"].append(elapsed)
+        # 2 for a level-2 decision that models its partner deciding, 1 where the partner is
+        # seen in the middle of a maneuver and modelled as keeping it
+        self.log.setdefault("recognitions", []).append(policy.reasoner.recognitions - n0)
         if before is None:
             return
         fast = _snapshot(policy)
@@ -538,6 +541,11 @@ def bench_decision(quick: bool) -> dict[str, Any]:
     if resp:
         out.update(median_ms=median_ms(resp), p95_ms=_p95_ms(resp), max_ms=1e3 * max(resp),
                    all_decisions_median_ms=median_ms(log["all"]))
+        by_count: dict[int, list[float]] = {}
+        for elapsed, n in zip(resp, log.get("recognitions", []), strict=True):
+            by_count.setdefault(n, []).append(elapsed)
+        out["by_recognitions"] = {str(n): {"decisions": len(ts), "median_ms": median_ms(ts)}
+                                  for n, ts in sorted(by_count.items())}
     if log["hmmlearn"]:
         ratios = [s / f for s, f in zip(log["hmmlearn"], log["paired_fast"], strict=True)]
         out.update(hmmlearn_median_ms=median_ms(log["hmmlearn"]),
@@ -752,8 +760,11 @@ def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
         out.append(_target("decision_median", d["median_ms"], "ms",
                            "same decision with hmmlearn scoring", d.get("hmmlearn_median_ms"),
                            ratio, d["median_ms"] <= 5,
-                           f"{d['responding_decisions']} decisions; hmmlearn on "
-                           f"{d.get('compared')} of them; same decision: "
+                           f"{d['responding_decisions']} decisions ("
+                           + ", ".join(f"{v['decisions']} with {n} recognition(s): "
+                                       f"median {v['median_ms']:.2f} ms"
+                                       for n, v in d.get("by_recognitions", {}).items())
+                           + f"); hmmlearn on {d.get('compared')} of them; same decision: "
                            f"{d.get('same_decision')}"))
         out.append(_target("decision_p95", d["p95_ms"], "ms", None, None, None,
                            d["p95_ms"] <= 15))
