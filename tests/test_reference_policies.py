@@ -79,6 +79,8 @@ def test_level_zero_walks_to_its_goal_without_deciding():
     ({"level": 5}, "level"), ({"level": -1}, "level"), ({"level": 1.5}, "level"),
     ({"level": 1, "horizon": 0}, "horizon"), ({"level": 1, "commitment": -1.0}, "commitment"),
     ({"level": 1, "predictor": "oracle"}, "predictor"),
+    ({"level": 1, "give_way_patience": -0.5}, "give_way_patience"),
+    ({"level": 1, "give_way_patience": float("nan")}, "give_way_patience"),
 ])
 def test_bad_policy_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -250,3 +252,36 @@ def test_give_way_rule_is_antisymmetric_in_a_crossing():
         assert in_crossing == [crossing, crossing]
         if crossing:
             assert np.sign(a0) == -np.sign(a1)
+
+
+def test_partner_seen_mid_maneuver_is_modelled_as_keeping_it():
+    """A walker is "maneuvering" when its velocity is more than maneuver_deviation from
+    straight at its goal at its preferred speed; the recursion's partner model then predicts
+    it by its level-0 prediction (no recognition of its own response)."""
+    from policies.history import Window
+    from policies.recursive import View
+
+    policy = RecursiveLevelPolicy(level=2)
+    reasoner = policy.reasoner
+
+    def view(velocity, speed=1.2):
+        n = 100
+        steps = np.arange(n)
+        positions = np.column_stack([np.linspace(-3.0, -2.0, n), np.zeros(n)])
+        window = Window(steps, positions, np.zeros(n), np.tile(velocity, (n, 1)),
+                        np.tile([1.0, 0.0, 0.0], (n, 1)), np.zeros((n, 20)))
+        return View(window, positions[0].copy(), np.array([5.0, 0.0]), speed)
+
+    straight, slowed, sideways = view([1.2, 0.0]), view([0.5, 0.0]), view([1.1, 0.4])
+    assert not reasoner.maneuvering(straight)
+    assert reasoner.maneuvering(slowed) and reasoner.maneuvering(sideways)
+    assert not reasoner.maneuvering(view([0.5, 0.0], speed=None))  # no preferred speed known
+    other = view([-1.2, 0.0])
+    before = reasoner.recognitions
+    path, _, primitive = reasoner.predict(slowed, other, 1, keep_maneuver=True)
+    assert primitive is None and reasoner.recognitions == before
+    np.testing.assert_allclose(path, reasoner.predict(slowed, other, 0)[0])
+    reasoner.predict(straight, other, 1, keep_maneuver=True)
+    assert reasoner.recognitions == before + 1  # a walker walking straight decides afresh
+    paper = RecursiveLevelPolicy(level=2, maneuver_deviation=None).reasoner
+    assert not paper.maneuvering(slowed)
