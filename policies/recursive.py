@@ -297,6 +297,12 @@ class RecursiveReasoner:
         return x, mask, n_obs
 
 
+def _crossing(angle: float) -> bool:
+    """Whether two walkers whose directions to their goals are ``angle`` (rad) apart cross
+    (30-150 deg), where the give-way rule and the crossing reconsider time apply."""
+    return bool(np.deg2rad(30) < abs(angle) < np.deg2rad(150))
+
+
 def _common_frames(a: np.ndarray, b: np.ndarray):
     """Indices into the (ascending, unique) step arrays ``a`` and ``b`` of the steps both hold,
     as ``np.intersect1d`` gives them; by arithmetic when both are unbroken runs of steps (a
@@ -509,7 +515,7 @@ class RecursiveLevelPolicy(BasePolicy):
             self._raised_since = None
             return False
         angle = self._crossing_angle(target)
-        if not np.deg2rad(30) < abs(angle) < np.deg2rad(150):
+        if not _crossing(angle):
             return False
         if self._raised_since is None:
             self._raised_since = step
@@ -522,8 +528,7 @@ class RecursiveLevelPolicy(BasePolicy):
         apart), else ``reconsider_time``."""
         if self.crossing_reconsider_time == self.reconsider_time:
             return self.reconsider_time
-        angle = abs(self._crossing_angle(target))
-        crossing = np.deg2rad(30) < angle < np.deg2rad(150)
+        crossing = _crossing(self._crossing_angle(target))
         return self.crossing_reconsider_time if crossing else self.reconsider_time
 
     def level_for(self, target: str, info: dict) -> int:
