@@ -13,6 +13,12 @@ Two estimators, chosen by the constructor's ``estimator`` argument:
 
 Before the target has been observed for a whole window, its level is taken as 0 (it has given
 no sign of responding), so the agent first acts at level 1.
+
+With ``remember_responses`` (the default), a walker once estimated at level 1 or above is not
+taken for level 0 again: a level-0 walker never responds, and an estimating walker that has
+responded acts at its estimate plus one from then on, so a straight path seen afterwards says
+that it has finished or does not need a maneuver, not that it stopped reasoning. The paper's
+estimator is memoryless (``remember_responses=False``).
 """
 
 from __future__ import annotations
@@ -54,12 +60,14 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         max_level: highest level the Bayesian estimator considers.
         path_noise: standard deviation of a predicted position, m (Bayesian estimator).
         switch_probability: per-update probability that the target changed level (Bayesian).
+        remember_responses: a walker once estimated at level >= 1 is never estimated at
+            level 0 again (False: each window is judged on its own, as in the paper).
         **kwargs: as :class:`RecursiveLevelPolicy` (the ``level`` is estimated, not given).
     """
 
     def __init__(self, estimator: str = "threshold", threshold: float | None = None,
                  estimate_window: int = 50, max_level: int = 2, path_noise: float = 0.1,
-                 switch_probability: float = 0.05, **kwargs):
+                 switch_probability: float = 0.05, remember_responses: bool = True, **kwargs):
         if estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {estimator!r}; expected one of {ESTIMATORS}")
         if "level" in kwargs:
@@ -74,6 +82,7 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
             raise ValueError(f"max_level must be in 1..3, got {max_level!r}")
         self.path_noise = float(path_noise)
         self.switch_probability = float(switch_probability)
+        self.remember_responses = bool(remember_responses)
         super().__init__(level=1, **kwargs)
         if self.estimate_window % self.decision_period:
             raise ValueError("estimate_window must be a multiple of decision_period")
@@ -85,6 +94,7 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         self._predictions: dict[str, dict[int, list[np.ndarray]]] = {}
         self._posterior: dict[str, np.ndarray] = {}
         self._estimates: dict[str, tuple[int, list[int] | None]] = {}
+        self._responded: set[str] = set()  # walkers once estimated at level >= 1
         # (step, target, mean distance between the level-0 prediction and the observed path, m)
         # for every scored window: what the calibration of the threshold reads.
         self.errors: list[tuple[int, str, float]] = []
@@ -172,9 +182,11 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         (``error``, m)."""
         window = [step - self.estimate_window, step]
         self.errors.append((step, name, error))
+        remembered = self.remember_responses and name in self._responded
         if self.estimator == "threshold" or len(past) == 1:
             if self.estimator == "threshold":
-                self._estimates[name] = (0 if error < self.threshold else 1, window)
+                estimate = 0 if error < self.threshold and not remembered else 1
+                self._set_estimate(name, estimate, window)
             return
         errors = np.array([np.sum((p - actual) ** 2) for p in past])
         # Points along one path are strongly correlated; count the window as a few
@@ -185,8 +197,16 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         if prior is None:
             prior = np.full(n, 1.0 / n)
         prior = (1 - self.switch_probability) * prior + self.switch_probability / n
-        post = np.log(prior) + loglik
+        if remembered:
+            prior[0] = 0.0
+        with np.errstate(divide="ignore"):  # log 0 = -inf: level 0 ruled out
+            post = np.log(prior) + loglik
         post = np.exp(post - post.max())
         post /= post.sum()
         self._posterior[name] = post
-        self._estimates[name] = (int(np.argmax(post)), window)
+        self._set_estimate(name, int(np.argmax(post)), window)
+
+    def _set_estimate(self, name, estimate: int, window: list[int]) -> None:
+        self._estimates[name] = (estimate, window)
+        if estimate >= 1:
+            self._responded.add(name)

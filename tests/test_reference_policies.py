@@ -136,6 +136,40 @@ def test_bayes_estimator_publishes_a_posterior():
     assert any(int(np.argmax(p)) >= 1 for p in published)
 
 
+def _returns_to_level0(record, observers) -> int:
+    """How often an observer's estimate of a walker fell from level >= 1 back to 0."""
+    count = 0
+    for name in observers:
+        last: dict[str, int] = {}
+        for d in record.decisions[name]:
+            target, estimate = d.get("target"), d.get("estimated_level")
+            if target is None or estimate is None:
+                continue
+            count += last.get(target, 0) >= 1 and estimate == 0
+            last[target] = estimate
+    return count
+
+
+@pytest.mark.parametrize("estimator", ["threshold", "bayes"])
+def test_a_walker_seen_responding_is_not_taken_for_level0_again(estimator):
+    # Six walkers, case 1 (two estimating, three at level 1, one at level 0), on a seed where
+    # the memoryless estimators read a level-1 walker that had responded as level 0 again.
+    def run(remember):
+        env = recursive_crowd_env.parallel_env(scenario="six_agents")
+        policies = {f"walker_{k}": LevelEstimatingPolicy(estimator=estimator,
+                                                         remember_responses=remember)
+                    for k in (0, 1)}
+        policies.update({f"walker_{k}": make_policy("level:1") for k in (2, 3, 4)})
+        policies["walker_5"] = make_policy("level:0")
+        return run_episode(env, policies, seed=3043713942)
+
+    assert _returns_to_level0(run(False), ("walker_0", "walker_1")) > 0
+    remembered = run(True)
+    assert _returns_to_level0(remembered, ("walker_0", "walker_1")) == 0
+    assert any(d.get("estimated_level") == 0 for d in remembered.decisions["walker_1"]
+               if d.get("target") == "walker_5"), "the level-0 walker is still read as level 0"
+
+
 def test_same_seed_same_decisions():
     a, _ = head_on(2, 1, 5)
     b, _ = head_on(2, 1, 5)
