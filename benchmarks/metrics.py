@@ -51,8 +51,9 @@ METRIC_DEFINITIONS: dict[str, str] = {
                                  "(estimates).",
     "error": "Fraction of episodes ended early by an exception in a policy (0-1).",
     "level_estimation_accuracy": "Fraction of level estimates equal to the level the target "
-                                 "acted at over the window the estimate looked at, pooled over "
-                                 "all estimates (0-1).",
+                                 "acted at over the window the estimate looked at (the level in "
+                                 "effect for most of its steps), pooled over all estimates "
+                                 "(0-1).",
     "level_confusion": "Counts of level estimates by true level (rows) and estimated level "
                        "(columns) (estimates).",
     "decision_latency_ms": "Wall-clock time of a policy's act call at which it made a decision, "
@@ -175,8 +176,33 @@ def _proximity(positions, active, intrusion_distance: float) -> tuple[float, flo
     return (best if math.isfinite(best) else math.nan), fraction
 
 
+def _level_over(timeline, start: int, end: int) -> int | None:
+    """The level a walker acted at over the steps ``start`` ... ``end - 1``: the one in effect
+    for most of them (a level chosen at step k holds from k to the next decision; a tie goes to
+    the later level), or None if it had published no level by ``end - 1``."""
+    steps, levels = timeline
+    k = max(bisect_right(steps, start) - 1, 0)
+    held: dict[int, int] = {}
+    latest: dict[int, int] = {}
+    while k < len(steps) and steps[k] < end:
+        lo = max(steps[k], start)
+        hi = min(steps[k + 1], end) if k + 1 < len(steps) else end
+        if hi > lo:
+            held[levels[k]] = held.get(levels[k], 0) + hi - lo
+            latest[levels[k]] = lo
+        k += 1
+    if not held:
+        return None
+    return max(held, key=lambda level: (held[level], latest[level]))
+
+
 def _level_pairs(record) -> tuple[list[tuple[int, int]], int]:
-    """(estimated, true) level pairs of every distinct estimate, and how many went unscored."""
+    """(estimated, true) level pairs of every distinct estimate, and how many went unscored.
+
+    The true level is the one the target acted at over the window the estimate looked at
+    (``estimate_window``, steps ``[start, end)``; a decision taken at the window's last step
+    moved nothing the estimate saw), or, for an estimate without a window, the one it had
+    published by the estimate's step."""
     published: dict[str, tuple[list[int], list[int]]] = {}
     for agent, decisions in record.decisions.items():
         timeline = sorted((int(d["step"]), int(d["level"])) for d in decisions
@@ -193,19 +219,20 @@ def _level_pairs(record) -> tuple[list[tuple[int, int]], int]:
             if estimate is None or target is None:
                 continue
             window = d.get("estimate_window")
-            end = int(window[1]) if window is not None else int(d["step"])
+            start, end = (int(window[0]), int(window[1])) if window is not None \
+                else (int(d["step"]), int(d["step"]) + 1)
             # A decision that changes only e.g. the chosen maneuver republishes the estimate it
             # already made; score each estimate once.
-            key = (target, end, None if window is None else int(window[0]), int(estimate))
+            key = (target, start, end, int(estimate))
             if key in seen:
                 continue
             seen.add(key)
             timeline = published.get(target)
-            k = bisect_right(timeline[0], end) if timeline else 0
-            if k == 0:
+            true = _level_over(timeline, start, end) if timeline else None
+            if true is None:
                 unscored += 1
                 continue
-            pairs.append((int(estimate), timeline[1][k - 1]))
+            pairs.append((int(estimate), true))
     return pairs, unscored
 
 

@@ -199,13 +199,23 @@ def test_level_estimation_truth():
     m = episode_metrics(level_record())
     assert m["level_estimation"] == [
         (1, 1),  # e on fixed k
-        (0, 1),  # e on s over [10, 40]: s responded at step 30, so it acted at level 1
-        (0, 0),  # e on s over [0, 25]: s still walked as level 0
-        (1, 2),  # e on s over [60, 80]: s switched to level 2 at step 80, at the window end
-        (0, 0),  # s on e over [0, 30]: e was at level 0 until step 50
-        (1, 1),  # s on e over [50, 80]: e's latest decision by step 80 (step 75) is level 1
+        (0, 0),  # e on s over [10, 40): s walked as level 0 for 20 steps, at level 1 for 10
+        (0, 0),  # e on s over [0, 25): s still walked as level 0
+        (1, 1),  # e on s over [60, 80): s switched to level 2 at step 80, after the window
+        (0, 0),  # s on e over [0, 30): e was at level 0 until step 50
+        (1, 2),  # s on e over [50, 80): e at level 2 for 20 steps, at level 1 from step 70
     ]
     assert m["level_estimation_unscored"] == 1.0  # e on ORCA
+
+
+def test_level_over_a_window_ties_go_to_the_later_level():
+    from benchmarks.metrics import _level_over
+    timeline = ([0, 20, 40], [0, 1, 2])
+    assert _level_over(timeline, 0, 40) == 1  # 20 steps each: the later
+    assert _level_over(timeline, 10, 60) == 2  # 10 at 0, 20 at 1, 20 at 2
+    assert _level_over(timeline, 0, 50) == 1  # 20 / 20 / 10
+    assert _level_over(([30], [1]), 0, 30) is None  # nothing published before the window end
+    assert _level_over(([30], [1]), 0, 40) == 1  # only the published part counts
 
 
 def test_target_without_level_before_window_end_is_not_scored():
