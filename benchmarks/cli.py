@@ -381,7 +381,7 @@ def _compare(args, argv) -> int:
 
 def compare_report(states) -> tuple[str, dict[str, Any]]:
     """The compare table (markdown) and ``compare.json`` from finished runs."""
-    from .harness import SUMMARY_METRICS, TABLE_METRICS, YIELD_DEFINITION
+    from .harness import SEQUENCE_DEFINITION, SUMMARY_METRICS, TABLE_METRICS, YIELD_DEFINITION
     from .metrics import METRIC_DEFINITIONS, format_table
 
     rows = [(s.spec.label or s.spec.name, s.summary["metrics"]) for s in states]
@@ -397,15 +397,20 @@ def compare_report(states) -> tuple[str, dict[str, Any]]:
     two = [s for s in states if len(s.summary["per_agent"]) == 2]
     if two:
         lines += ["", "## Who yielded (two-walker scenarios)", "",
-                  "| | walker_0 yielded | walker_1 yielded | patterns |", "|---|---|---|---|"]
+                  "| | walker_0 yielded | walker_1 yielded | patterns | the paper's sequence |",
+                  "|---|---|---|---|---|"]
         for s in two:
             cells = []
             for row in s.summary["per_agent"].values():
                 y = row["yielded"]
                 cells.append("-" if y is None else f"{y['mean']:.2f}")
             patterns = ", ".join(f"{p}: {n}" for p, n in s.summary["yield_patterns"].items())
-            lines.append(f"| {s.spec.label} | {cells[0]} | {cells[1]} | {patterns} |")
+            sequence = s.summary.get("paper_sequence")
+            seq = "-" if sequence is None else str(sequence["episodes"])
+            lines.append(f"| {s.spec.label} | {cells[0]} | {cells[1]} | {patterns} | {seq} |")
     lines += ["", "## Definitions", "", f"- **yielded**: {YIELD_DEFINITION}"]
+    if two:
+        lines += [f"- **the paper's sequence**: {SEQUENCE_DEFINITION}"]
     lines += [f"- **{name}**: {METRIC_DEFINITIONS[name]}" for name in SUMMARY_METRICS
               if name in METRIC_DEFINITIONS]
     lines += ["", "Cells read mean [95 % bootstrap interval over episodes]."]

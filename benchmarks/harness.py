@@ -24,6 +24,11 @@ more than ``YIELD_LATERAL_M`` = 0.2 m sideways off the straight line from its st
 (``swerve_left`` / ``swerve_right``, sides as seen by the walker) or its speed fell below
 ``1 - YIELD_SPEED_DROP`` = 70 % of its preferred speed (``slow``); otherwise it kept
 ``straight``. The definition is geometric, so it applies to every policy alike.
+
+The paper's role sequence (section 5.3, "A yields, B sees it and keeps straight") is counted
+per episode: some walker yielded, and the walker whose closest approach it was kept straight
+after deciding, before that approach, about it at an even level >= 2 on an estimate of level
+>= 1 (``saw_partner_respond``; only a walker that publishes level estimates can show it).
 """
 
 from __future__ import annotations
@@ -66,6 +71,10 @@ YIELD_DEFINITION = (
     "line from its start to its goal (swerve_left / swerve_right, as seen by the walker) or its "
     f"speed fell below {1 - YIELD_SPEED_DROP:.0%} of its preferred speed (slow); otherwise it "
     "kept straight.")
+SEQUENCE_DEFINITION = (
+    "The paper's sequence: one walker yielded, and the walker it came closest to kept straight "
+    "having decided about it, before that approach, at an even level >= 2 on an estimate of "
+    "level >= 1 (it saw its partner respond and went on).")
 
 SUMMARY_METRICS: tuple[str, ...] = SCALAR_METRICS + ("level_estimation_accuracy",)
 TABLE_METRICS: tuple[str, ...] = ("collision", "success", "timeout", "time_to_goal",
@@ -303,6 +312,10 @@ def yield_analysis(record, lateral: float = YIELD_LATERAL_M,
                 best, best_row, partner = float(d[r]), r, agents[j]
         end = rows - 1 if best_row is None else best_row
         end = min(end, int(first_contact[i]))
+        saw = any(d.get("target") == partner and (d.get("estimated_level") or 0) >= 1
+                  and (d.get("level") or 0) >= 2 and d["level"] % 2 == 0
+                  and int(d["step"]) <= end
+                  for d in record.decisions.get(agent, ()))
         window = active[:, i] & (np.arange(rows) <= end)
         window[0] = True
         line = goals[i] - starts[i]
@@ -333,6 +346,7 @@ def yield_analysis(record, lateral: float = YIELD_LATERAL_M,
                 "partner": partner},
             "collided": bool(first_contact[i] < rows),
             "reached_goal": record.goal_steps.get(agent) is not None,
+            "saw_partner_respond": bool(saw),
         }
     return out
 
@@ -710,6 +724,7 @@ def summarize(spec: RunSpec, episodes: dict[int, dict[str, Any]],
             "reached_goal": _bootstrap([float(r["reached_goal"]) for r in rows], spec.seed),
         }
     patterns = Counter(_pattern(ep) for ep in ordered if ep.get("agents"))
+    sequences = [ep for ep in ordered if ep.get("agents") and _paper_sequence(ep)]
     outcomes = Counter((_pattern(ep), bool((ep.get("metrics") or {}).get("collision")))
                        for ep in ordered if ep.get("agents"))
     errors = [{"index": ep["index"], "seed": ep["seed"],
@@ -733,6 +748,10 @@ def summarize(spec: RunSpec, episodes: dict[int, dict[str, Any]],
         "yield_pattern_collisions": {
             p: {"episodes": patterns[p], "collisions": outcomes.get((p, True), 0)}
             for p in sorted(patterns)},
+        "paper_sequence": {
+            "episodes": len(sequences),
+            "collisions": sum(bool((ep.get("metrics") or {}).get("collision"))
+                              for ep in sequences)},
         "level_confusion": agg.get("level_confusion"),
         "errors": errors,
     }
@@ -742,6 +761,20 @@ def _pattern(ep: dict[str, Any]) -> str:
     """Who yielded in an episode: ``walker_0+walker_1``, ``walker_1``, or ``none``."""
     yielders = [a for a, row in ep["agents"].items() if row.get("yielded")]
     return "+".join(yielders) if yielders else "none"
+
+
+def _paper_sequence(ep: dict[str, Any]) -> bool:
+    """Whether some walker yielded and the walker it came closest to, seeing it respond, kept
+    straight (see :data:`SEQUENCE_DEFINITION`)."""
+    rows = ep["agents"]
+    for agent, row in rows.items():
+        partner = (row.get("closest_approach") or {}).get("partner")
+        other = rows.get(partner)
+        if row.get("yielded") and other is not None and not other.get("yielded") \
+                and other.get("saw_partner_respond") \
+                and (other.get("closest_approach") or {}).get("partner") == agent:
+            return True
+    return False
 
 
 def _last_line(text: str | None) -> str:
@@ -787,6 +820,11 @@ def summary_markdown(summary: dict[str, Any]) -> str:
               "|---|---|---|"]
     for pattern, row in summary["yield_pattern_collisions"].items():
         lines.append(f"| {pattern} | {row['episodes']} | {row['collisions']} |")
+    sequence = summary.get("paper_sequence")
+    if sequence is not None:
+        lines += ["", f"The paper's sequence (one yields; the other, seeing it, keeps straight):"
+                      f" {sequence['episodes']} episodes, of which {sequence['collisions']} "
+                      "collided."]
     if len(summary["per_policy"]) > 1:
         lines += ["", "## Per policy", "",
                   format_table([(name, row) for name, row in summary["per_policy"].items()],

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .harness import (
+    SEQUENCE_DEFINITION,
     SUMMARY_METRICS,
     YIELD_DEFINITION,
     BenchmarkError,
@@ -317,7 +318,12 @@ def _patterns(summary: dict[str, Any] | None) -> str:
         name = "+".join(ROLES[int(a.split("_")[1])] if a.startswith("walker_") else a
                         for a in pattern.split("+")) if pattern != "none" else "none"
         parts.append(f"{name} {row['episodes'] / total:.0%} ({row['collisions']} coll.)")
-    return ", ".join(parts)
+    text = ", ".join(parts)
+    sequence = summary.get("paper_sequence")
+    # Only a walker that estimates levels can show the sequence (see harness).
+    if sequence is not None and "estimating" in summary["policies"]:
+        text += f"; the paper's sequence {sequence['episodes'] / total:.0%}"
+    return text
 
 
 def _paper_outcome(paper: dict[str, Any]) -> str:
@@ -459,6 +465,7 @@ def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[
         lines += ["## Errors", "", "Episodes ended by an exception (tracebacks in each run's "
                   "episodes.jsonl): " + ", ".join(f"{k}: {n}" for k, n in errors.items()), ""]
     lines += ["## Definitions", "", f"- **yielded**: {YIELD_DEFINITION}",
+              f"- **the paper's sequence**: {SEQUENCE_DEFINITION}",
               "- **collision avoidance**: 1 - collision rate (share of episodes without any "
               "collision), the paper's 'rate of the collision avoidance'."]
     from .metrics import METRIC_DEFINITIONS

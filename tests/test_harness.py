@@ -162,6 +162,27 @@ def test_only_what_happens_before_the_closest_approach_counts():
     assert out["walker_0"]["maneuver"] == "straight" and out["walker_0"]["collided"]
 
 
+def test_the_papers_sequence_needs_the_straight_walker_to_have_seen_the_yield():
+    # walker_0 swerves; walker_1 keeps straight. The sequence holds only if walker_1, before
+    # the closest approach (row 5), decided about walker_0 at level 2 on an estimate of 1.
+    bump = 0.3 * np.sin(np.linspace(0, np.pi, 11))
+    a = [(x, b) for x, b in zip(np.linspace(0, 2, 11), bump, strict=True)]
+    b = line(2, 0)
+
+    def episode(decisions_1):
+        rec = make_record([a, b], decisions={"walker_0": [], "walker_1": decisions_1})
+        return {"agents": yield_analysis(rec)}
+
+    saw = [{"step": 3, "level": 2, "target": "walker_0", "estimated_level": 1}]
+    assert harness._paper_sequence(episode(saw))
+    assert episode(saw)["agents"]["walker_1"]["saw_partner_respond"]
+    for decisions in ([],  # a walker that estimates nothing
+                      [{"step": 3, "level": 1, "target": "walker_0", "estimated_level": 0}],
+                      [{"step": 3, "level": 3, "target": "walker_0", "estimated_level": 2}],
+                      [{"step": 8, "level": 2, "target": "walker_0", "estimated_level": 1}]):
+        assert not harness._paper_sequence(episode(decisions)), decisions
+
+
 def test_compact_record_keeps_plots_needs_in_a_few_kilobytes():
     path = [[1.0, k / 10] for k in range(20)]
     decisions = {"walker_0": [{"step": 0, "level": 1, "target": "walker_1",
