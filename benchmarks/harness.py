@@ -72,7 +72,7 @@ YIELD_DEFINITION = (
     f"speed fell below {1 - YIELD_SPEED_DROP:.0%} of its preferred speed (slow); otherwise it "
     "kept straight.")
 SEQUENCE_DEFINITION = (
-    "The paper's sequence: one walker yielded, and the walker it came closest to kept straight "
+    "One walker yielded, and the walker it came closest to kept straight "
     "having decided about it, before that approach, at an even level >= 2 on an estimate of "
     "level >= 1 (it saw its partner respond and went on).")
 
