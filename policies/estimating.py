@@ -55,8 +55,8 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
     Args:
         estimator: ``"threshold"`` (the paper's) or ``"bayes"``.
         threshold: error threshold of the paper's estimator, m (default: calibrated).
-        estimate_window: frames of observed path compared with the prediction (50 = 0.5 s);
-            a multiple of ``decision_period``.
+        estimate_window: frames of observed path compared with the prediction (100 = 1.0 s,
+            the paper's observation window); a multiple of ``decision_period``.
         max_level: highest level the Bayesian estimator considers.
         path_noise: standard deviation of a predicted position, m (Bayesian estimator).
         switch_probability: per-update probability that the target changed level (Bayesian).
@@ -66,7 +66,7 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
     """
 
     def __init__(self, estimator: str = "threshold", threshold: float | None = None,
-                 estimate_window: int = 50, max_level: int = 2, path_noise: float = 0.1,
+                 estimate_window: int = 100, max_level: int = 2, path_noise: float = 0.1,
                  switch_probability: float = 0.05, remember_responses: bool = True, **kwargs):
         if estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {estimator!r}; expected one of {ESTIMATORS}")
@@ -190,7 +190,7 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
             return
         errors = np.array([np.sum((p - actual) ** 2) for p in past])
         # Points along one path are strongly correlated; count the window as a few
-        # independent observations rather than 50.
+        # independent observations rather than one per frame.
         loglik = -errors / (2 * self.path_noise ** 2) / (self.estimate_window / 5)
         prior = self._posterior.get(name)
         n = len(past)
