@@ -5,7 +5,8 @@ episodes and at level 1 (it yields) in the other half. Every window it scores gi
 distance between the target's level-0 prediction and its observed path. Windows of the level-0
 targets are labelled 0; windows of the level-1 targets that end after the target's first
 response are labelled 1. The threshold is the one that classifies the most windows right
-(the midpoint between neighbouring errors), written to ``policies/data/calibration.json``:
+(the midpoint between neighbouring errors), written to ``policies/data/calibration.json``
+with the window length it holds for (``--estimate-window``, default the policy's 100 frames):
 
     python -m policies.calibration --episodes 20 --seed 0
 """
@@ -19,10 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .estimating import DEFAULT_ESTIMATE_WINDOW
+
 DEFAULT_OUT = Path(__file__).resolve().parent / "data" / "calibration.json"
 
 
-def collect_errors(episodes: int, seed: int, scenario_kwargs=None, library=None):
+def collect_errors(episodes: int, seed: int, scenario_kwargs=None, library=None,
+                   estimate_window: int | None = None):
     """(errors (n,), labels (n,)) of the scored windows of ``episodes`` seeded encounters."""
     import recursive_crowd_env
 
@@ -38,7 +42,8 @@ def collect_errors(episodes: int, seed: int, scenario_kwargs=None, library=None)
                                                scenario_kwargs=scenario_kwargs, max_cycles=1500)
         # An infinite threshold keeps the observer at level 1 whatever it sees: only its
         # measurements matter here.
-        observer = LevelEstimatingPolicy(threshold=np.inf, library=library)
+        window = {} if estimate_window is None else {"estimate_window": estimate_window}
+        observer = LevelEstimatingPolicy(threshold=np.inf, library=library, **window)
         target = RecursiveLevelPolicy(level=target_level, library=library)
         record = run_episode(env, {"walker_0": observer, "walker_1": target}, seed=episode_seed)
         responses = [d["step"] for d in record.decisions["walker_1"]
@@ -74,11 +79,17 @@ def main(argv=None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--estimate-window", type=int, default=DEFAULT_ESTIMATE_WINDOW,
+                        help="frames per scored window (default %(default)s)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     if args.episodes < 2:
         parser.error("--episodes must be at least 2 (one of each target level)")
-    errors, labels = collect_errors(args.episodes, args.seed)
+    if args.estimate_window < 10 or args.estimate_window % 10:
+        parser.error("--estimate-window must be a positive multiple of 10 frames "
+                     "(the decision period)")
+    errors, labels = collect_errors(args.episodes, args.seed,
+                                    estimate_window=args.estimate_window)
     threshold, accuracy = best_threshold(errors, labels)
     from .primitives import load_default_library
 
@@ -89,10 +100,13 @@ def main(argv=None) -> int:
         "median_error_m": {
             "level_0": float(np.median(errors[labels == 0])),
             "level_1": float(np.median(errors[labels == 1]))},
+        "estimate_window_frames": args.estimate_window,
         "episodes": args.episodes, "seed": args.seed, "scenario": "head_on",
         "library_checksum": load_default_library().checksum,
         "command": f"python -m policies.calibration --episodes {args.episodes} "
-                   f"--seed {args.seed}",
+                   f"--seed {args.seed}" + (
+                       "" if args.estimate_window == DEFAULT_ESTIMATE_WINDOW
+                       else f" --estimate-window {args.estimate_window}"),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

@@ -34,18 +34,34 @@ from .recursive import SELF, RecursiveLevelPolicy
 ESTIMATORS = ("threshold", "bayes")
 
 
-def default_threshold() -> float:
-    """The calibrated threshold (m) shipped in ``policies/data/calibration.json``."""
-    path = resources.files("policies").joinpath("data/calibration.json")
+DEFAULT_ESTIMATE_WINDOW = 100  # frames: 1.0 s, the paper's observation window
+
+
+def default_threshold(estimate_window: int = DEFAULT_ESTIMATE_WINDOW, path=None) -> float:
+    """The calibrated threshold (m) shipped in ``policies/data/calibration.json`` (or ``path``).
+
+    A threshold holds for the window length it was calibrated with (the mean distance from a
+    straight line grows with the window); asking for another one is an error that says how to
+    calibrate for it.
+    """
+    if path is None:
+        path = resources.files("policies").joinpath("data/calibration.json")
     try:
         data = json.loads(path.read_text())
         value = float(data["threshold_m"])
+        calibrated_window = int(data.get("estimate_window_frames", DEFAULT_ESTIMATE_WINDOW))
     except FileNotFoundError:
         return 0.05
-    except (KeyError, ValueError, TypeError) as exc:
+    except (KeyError, ValueError, TypeError, AttributeError) as exc:
         raise ValueError(f"{path}: corrupt calibration file ({exc})") from None
     if not np.isfinite(value) or value <= 0:
         raise ValueError(f"{path}: threshold_m must be a positive number, got {value!r}")
+    if calibrated_window != estimate_window:
+        raise ValueError(
+            f"{path} holds a threshold for {calibrated_window}-frame windows, not "
+            f"estimate_window={estimate_window}: pass threshold= (run python -m "
+            f"policies.calibration --estimate-window {estimate_window} --out FILE and use its "
+            "threshold_m)")
     return value
 
 
@@ -54,7 +70,8 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
 
     Args:
         estimator: ``"threshold"`` (the paper's) or ``"bayes"``.
-        threshold: error threshold of the paper's estimator, m (default: calibrated).
+        threshold: error threshold of the paper's estimator, m (default: the shipped one,
+            calibrated for the default window; another window needs its own).
         estimate_window: frames of observed path compared with the prediction (100 = 1.0 s,
             the paper's observation window); a multiple of ``decision_period``.
         max_level: highest level the Bayesian estimator considers.
@@ -66,17 +83,23 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
     """
 
     def __init__(self, estimator: str = "threshold", threshold: float | None = None,
-                 estimate_window: int = 100, max_level: int = 2, path_noise: float = 0.1,
-                 switch_probability: float = 0.05, remember_responses: bool = True, **kwargs):
+                 estimate_window: int = DEFAULT_ESTIMATE_WINDOW, max_level: int = 2,
+                 path_noise: float = 0.1, switch_probability: float = 0.05,
+                 remember_responses: bool = True, **kwargs):
         if estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {estimator!r}; expected one of {ESTIMATORS}")
         if "level" in kwargs:
             raise ValueError("an estimating policy chooses its level; do not pass level=")
         self.estimator = estimator
-        self.threshold = default_threshold() if threshold is None else float(threshold)
+        self.estimate_window = int(estimate_window)
+        if threshold is not None:
+            self.threshold = float(threshold)
+        elif estimator == "threshold":
+            self.threshold = default_threshold(self.estimate_window)
+        else:  # the Bayesian estimator does not use it; kept for the published errors
+            self.threshold = default_threshold()
         if not self.threshold > 0:
             raise ValueError(f"threshold must be > 0 m, got {threshold!r}")
-        self.estimate_window = int(estimate_window)
         self.max_level = int(max_level)
         if not 1 <= self.max_level <= 3:
             raise ValueError(f"max_level must be in 1..3, got {max_level!r}")
