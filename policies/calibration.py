@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .estimating import DEFAULT_ESTIMATE_WINDOW
+from .estimating import DEFAULT_ESTIMATE_WINDOW, LevelEstimatingPolicy
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "data" / "calibration.json"
 
@@ -30,7 +30,6 @@ def collect_errors(episodes: int, seed: int, scenario_kwargs=None, library=None,
     """(errors (n,), labels (n,)) of the scored windows of ``episodes`` seeded encounters."""
     import recursive_crowd_env
 
-    from .estimating import LevelEstimatingPolicy
     from .recursive import RecursiveLevelPolicy
     from .rollout import run_episode
 
@@ -85,9 +84,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 2:
         parser.error("--episodes must be at least 2 (one of each target level)")
-    if args.estimate_window < 10 or args.estimate_window % 10:
-        parser.error("--estimate-window must be a positive multiple of 10 frames "
-                     "(the decision period)")
+    try:  # the policy's own check of the window
+        LevelEstimatingPolicy(threshold=np.inf, estimate_window=args.estimate_window)
+    except ValueError as exc:
+        parser.error(f"--estimate-window: {exc}")
     errors, labels = collect_errors(args.episodes, args.seed,
                                     estimate_window=args.estimate_window)
     threshold, accuracy = best_threshold(errors, labels)

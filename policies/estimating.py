@@ -107,8 +107,9 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         self.switch_probability = float(switch_probability)
         self.remember_responses = bool(remember_responses)
         super().__init__(level=1, **kwargs)
-        if self.estimate_window % self.decision_period:
-            raise ValueError("estimate_window must be a multiple of decision_period")
+        if self.estimate_window <= 0 or self.estimate_window % self.decision_period:
+            raise ValueError(f"estimate_window must be a positive multiple of decision_period "
+                             f"({self.decision_period} frames), got {estimate_window!r}")
         self.name = "estimating" if estimator == "threshold" else "estimating:bayes"
 
     def reset(self, seed=None) -> None:

@@ -42,6 +42,15 @@ def test_shipped_threshold_is_for_the_default_window():
     assert DEFAULT_ESTIMATE_WINDOW == LevelEstimatingPolicy().estimate_window
 
 
+@pytest.mark.parametrize("window", [0, -100, 55])
+def test_a_bad_estimate_window_is_named(window, capsys):
+    with pytest.raises(ValueError, match="estimate_window must be a positive multiple"):
+        LevelEstimatingPolicy(estimate_window=window, threshold=0.01)
+    with pytest.raises(SystemExit):
+        main(["--estimate-window", str(window)])
+    assert "--estimate-window: estimate_window must be" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("text, message", [
     ("{", "corrupt"), ('{"threshold_m": "x"}', "corrupt"), ("[]", "corrupt"),
     ('{"threshold_m": -1}', "positive"), ('{"threshold_m": NaN}', "positive"),
