@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from .estimating import DEFAULT_ESTIMATE_WINDOW, LevelEstimatingPolicy
+from .recursive import RecursiveLevelPolicy
+from .rollout import run_episode
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "data" / "calibration.json"
 
@@ -29,9 +31,6 @@ def collect_errors(episodes: int, seed: int, scenario_kwargs=None, library=None,
                    estimate_window: int | None = None):
     """(errors (n,), labels (n,)) of the scored windows of ``episodes`` seeded encounters."""
     import recursive_crowd_env
-
-    from .recursive import RecursiveLevelPolicy
-    from .rollout import run_episode
 
     errors, labels = [], []
     seeds = np.random.SeedSequence(seed).generate_state(episodes)

@@ -96,7 +96,7 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
             self.threshold = float(threshold)
         elif estimator == "threshold":
             self.threshold = default_threshold(self.estimate_window)
-        else:  # the Bayesian estimator does not use it; kept for the published errors
+        else:  # the Bayesian estimator does not use it: the shipped value, for reference
             self.threshold = default_threshold()
         if not self.threshold > 0:
             raise ValueError(f"threshold must be > 0 m, got {threshold!r}")
