@@ -225,20 +225,16 @@ class HmmlearnScoring:
 
 
 @contextmanager
-def patched_kernels(scoring):
-    """Make ``policies.primitives.kernels`` score with ``scoring`` (an :class:`HmmlearnScoring`)
-    inside the block: the policies import the kernel functions at call time."""
-    from policies.primitives import kernels
-
-    names = ("forward_loglik", "viterbi", "viterbi_many", "recognise")
-    saved = {n: getattr(kernels, n) for n in names}
+def scoring_with(policy, scoring):
+    """Make ``policy``'s reasoner score with ``scoring`` (an :class:`HmmlearnScoring`) inside
+    the block."""
+    reasoner = policy.reasoner
+    saved = reasoner.scoring
     try:
-        for n in names:
-            setattr(kernels, n, getattr(scoring, n))
+        reasoner.scoring = scoring
         yield
     finally:
-        for n, f in saved.items():
-            setattr(kernels, n, f)
+        reasoner.scoring = saved
 
 
 # --------------------------------------------------------------------------------------------
@@ -449,7 +445,7 @@ class DecisionProbe:
             return
         fast = _snapshot(policy)
         _restore(policy, before)
-        with patched_kernels(self.scoring):
+        with scoring_with(policy, self.scoring):
             t0 = time.perf_counter()
             self._decide(info, step)
             slow_elapsed = time.perf_counter() - t0

@@ -66,29 +66,33 @@ class HmmPredictor:
         dims: the self dims scored (default: the trunk velocity, dims 0-2; the gait-phase
             joints are a nuisance for recognition, see the README).
         mode: synthesis mode, ``"expected"`` (deterministic) or ``"sample"``.
+        scoring: what computes ``forward_loglik`` and ``viterbi`` (None: the project's
+            kernels); the performance benchmark passes an hmmlearn-based one to compare.
     """
 
     name = "hmm"
 
-    def __init__(self, library, dims=VELOCITY_DIMS, mode="expected", rng=None):
+    def __init__(self, library, dims=VELOCITY_DIMS, mode="expected", rng=None, scoring=None):
         self.library = library
+        self.scoring = scoring
         self.dims = np.asarray(dims)
         self.mode = mode
         self.rng = rng if rng is not None else np.random.default_rng(0)
 
     def predict(self, window: Window, horizon: int):
-        from .primitives.kernels import forward_loglik, synthesize, viterbi
+        from .primitives import kernels
 
+        scoring = self.scoring if self.scoring is not None else kernels
         n = len(window)
         x = np.zeros((n, self.library.means.shape[2]))
         x[:, 0:3] = window.trunk_velocities
         x[:, 3:23] = window.joints
         mask = np.zeros(x.shape, dtype=bool)
         mask[:, self.dims] = True
-        scores = forward_loglik(self.library, x, mask=mask, start="uniform")
+        scores = scoring.forward_loglik(self.library, x, mask=mask, start="uniform")
         best = int(np.argmax(scores))
-        _, states = viterbi(self.library, best, x, mask=mask, start="uniform")
-        _, outputs = synthesize(self.library, best, int(states[-1]), horizon, rng=self.rng,
+        _, states = scoring.viterbi(self.library, best, x, mask=mask, start="uniform")
+        _, outputs = kernels.synthesize(self.library, best, int(states[-1]), horizon, rng=self.rng,
                                 mode=self.mode)
         commands = outputs[:, 0:3]
         return integrate_plan(window.positions[-1], window.headings[-1], commands)

@@ -108,11 +108,16 @@ class RecursiveReasoner:
             plain argmax).
         clearance: distance (m) a plan must keep from the partner's predicted path, centre to
             centre, to be taken as clear.
+        scoring: what computes ``recognise``, ``viterbi_many`` (and, for the ``hmm``
+            predictor, ``forward_loglik`` and ``viterbi``) with the signatures of
+            :mod:`policies.primitives.kernels`; None: those kernels. Assigning
+            :attr:`scoring` later takes effect at the next decision.
     """
 
     def __init__(self, library, horizon=150, predictor="constant_velocity",
                  recognition_dims="velocity_partner", synthesis="expected", rng=None,
-                 candidates=8, clearance=COLLISION_DISTANCE + 0.1, maneuver_deviation=None):
+                 candidates=8, clearance=COLLISION_DISTANCE + 0.1, maneuver_deviation=None,
+                 scoring=None):
         if getattr(library, "frame", "reference") != "reference":
             raise ValueError(f"the reference policies need a library built in the 'reference' "
                              f"frame; this one was built in {library.frame!r}")
@@ -125,11 +130,24 @@ class RecursiveReasoner:
         self.self_dims = dims[dims < PARTNER_DIMS.start]
         self.partner_scored = bool(np.any(dims >= PARTNER_DIMS.start))
         self.predictor = make_predictor(predictor, library=library)
+        self.scoring = scoring
         self.candidates = max(1, int(candidates))
         self.clearance = float(clearance)
         self.maneuver_deviation = None if maneuver_deviation is None else float(maneuver_deviation)
         self.recognitions = 0
         self._plans = _plan_cache(library, self.horizon) if synthesis == "expected" else None
+
+    @property
+    def scoring(self):
+        return self._scoring
+
+    @scoring.setter
+    def scoring(self, scoring) -> None:
+        from .primitives import kernels
+
+        self._scoring = kernels if scoring is None else scoring
+        if hasattr(self.predictor, "scoring"):
+            self.predictor.scoring = scoring
 
     # -- recursion -----------------------------------------------------------------------
     def maneuvering(self, walker: View) -> bool:
@@ -166,14 +184,14 @@ class RecursiveReasoner:
     def respond(self, walker: View, other: View, level: int, side: int | None = None) -> Response:
         """What ``walker`` does at ``level`` >= 1 about ``other``; ``side`` (+1 left, -1
         right), the side a response already under way steps to, is kept where it can be."""
-        from .primitives.kernels import emission_features, recognise, viterbi_many
+        from .primitives.kernels import emission_features
 
         partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1,
                                                                     keep_maneuver=True)
         x, mask, n_observed = self.sequence(walker, other, partner_pos, partner_head)
         features = emission_features(self.library, x, mask)
         # = argmax of forward_loglik and viterbi of it, without the forward of every primitive
-        found = recognise(self.library, features, start="uniform")
+        found = self.scoring.recognise(self.library, features, start="uniform")
         self.recognitions += 1
         best, loglik = found.primitive, found.loglik
         plan, plan_side = self._plan(best, int(found.states[n_observed - 1]))
@@ -188,7 +206,7 @@ class RecursiveReasoner:
             scores = found.viterbi_scores
             ranked = [m for m in np.argsort(-scores, kind="stable")[:self.candidates].tolist()
                       if m != best]
-            paths = viterbi_many(self.library, ranked, features, start="uniform")
+            paths = self.scoring.viterbi_many(self.library, ranked, features, start="uniform")
             options = [(plan, plan_side)] + [self._plan(m, int(states[n_observed - 1]))
                                              for m, (_, states) in zip(ranked, paths,
                                                                        strict=True)]
