@@ -4,66 +4,105 @@ Entries: ``straight``, ``level:K`` (K = 0..4), ``estimating`` (the paper's thres
 ``estimating:bayes`` (the probabilistic one), the baselines ``social_force`` and ``orca``,
 ``learned:PATH`` (a model saved by the training scripts) and ``module:callable`` for any user
 policy: a factory called with no arguments that returns an object with the policy interface.
+``paper:level:K`` and ``paper:estimating`` are the reference policies as the paper publishes
+them (:data:`PAPER_LEVEL_OPTIONS`). Any entry takes options, ``NAME?key=value&key=value``
+(:mod:`policies.spec`), passed to the policy's constructor.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Callable
+from typing import Any
 
 from .base import Policy
+from .spec import OPTION_SEPARATOR, check_keys, split_entry
 
 NAMED = ("straight", "social_force", "orca", "estimating", "estimating:bayes")
 MAX_LEVEL = 4
+PAPER_PREFIX = "paper:"
+
+PAPER_LEVEL_OPTIONS: dict[str, Any] = {
+    "candidates": 1,                    # the recognised primitive, no response check
+    "commitment": 0.0,                  # no minimum time a response is kept
+    "give_way_rule": False,
+    "maneuver_deviation": None,         # a modelled partner always decides afresh
+    "crossing_reconsider_time": None,
+    "recognition_dims": "all",          # all 26 dims in recognition
+    "variance_floor": 0.0,              # no scoring floor beyond the library's own
+    "synthesis": "sample",              # Monte Carlo node durations
+}
+"""The options that make a reference policy the method as the paper publishes it (``paper:``
+entries): every addition of this project switched off. The partner frame stays ``reference``
+(docs/method.md, section 2): a trunk-frame library gives no level pattern."""
+
+PAPER_ESTIMATING_OPTIONS: dict[str, Any] = {
+    **PAPER_LEVEL_OPTIONS, "estimator": "threshold", "remember_responses": False}
 
 
-def _named_factory(spec: str) -> Callable[[], Policy] | None:
-    if spec == "straight":
+def _named(name: str) -> tuple[Callable[..., Policy], dict[str, Any], list, tuple[str, ...]] \
+        | None:
+    """What builds the named policy: the callable, the keyword arguments its name fixes, the
+    chain of callables its options are checked against, and the keys its name already sets."""
+    paper = name.startswith(PAPER_PREFIX)
+    base = name[len(PAPER_PREFIX):] if paper else name
+    if not paper and base == "straight":
         from .baselines import StraightPolicy
-        return StraightPolicy
-    if spec == "social_force":
+        return StraightPolicy, {}, [StraightPolicy], ()
+    if not paper and base == "social_force":
         from .baselines import SocialForcePolicy
-        return SocialForcePolicy
-    if spec == "orca":
+        return SocialForcePolicy, {}, [SocialForcePolicy], ()
+    if not paper and base == "orca":
         from .baselines import OrcaPolicy
-        return OrcaPolicy
-    if spec in ("estimating", "estimating:threshold"):
+        return OrcaPolicy, {}, [OrcaPolicy], ()
+    if base in ("estimating", "estimating:threshold", "estimating:bayes"):
         from .estimating import LevelEstimatingPolicy
-        return lambda: LevelEstimatingPolicy(estimator="threshold")
-    if spec == "estimating:bayes":
-        from .estimating import LevelEstimatingPolicy
-        return lambda: LevelEstimatingPolicy(estimator="bayes")
-    if spec.startswith("level:"):
+        from .recursive import RecursiveLevelPolicy
+        estimator = "bayes" if base == "estimating:bayes" else "threshold"
+        if paper and estimator != "threshold":
+            return None
+        fixed = dict(PAPER_ESTIMATING_OPTIONS) if paper else {"estimator": estimator}
+        return (LevelEstimatingPolicy, fixed, [LevelEstimatingPolicy, RecursiveLevelPolicy],
+                ("level",))
+    if base.startswith("level:"):
         try:
-            level = int(spec.split(":", 1)[1])
+            level = int(base.split(":", 1)[1])
         except ValueError:
-            raise ValueError(f"policy {spec!r}: the level must be an integer 0..{MAX_LEVEL}")\
+            raise ValueError(f"policy {name!r}: the level must be an integer 0..{MAX_LEVEL}")\
                 from None
         if not 0 <= level <= MAX_LEVEL:
-            raise ValueError(f"policy {spec!r}: the level must be in 0..{MAX_LEVEL}")
+            raise ValueError(f"policy {name!r}: the level must be in 0..{MAX_LEVEL}")
         from .recursive import RecursiveLevelPolicy
-        return lambda: RecursiveLevelPolicy(level=level)
-    if spec.startswith("learned:"):
-        path = spec.split(":", 1)[1]
+        fixed = {"level": level, **(PAPER_LEVEL_OPTIONS if paper else {})}
+        return RecursiveLevelPolicy, fixed, [RecursiveLevelPolicy], ("level",)
+    if not paper and base.startswith("learned:"):
+        path = base.split(":", 1)[1]
         from .learned import load_learned_policy
-        return lambda: load_learned_policy(path)
+        return (functools.partial(load_learned_policy, path), {}, [load_learned_policy],
+                ("path",))
     return None
 
 
 def policy_factory(spec: str) -> Callable[[], Policy]:
-    """A zero-argument factory for one SPEC entry; ``ValueError`` names an unknown entry.
+    """A zero-argument factory for one SPEC entry; ``ValueError`` names an unknown entry, an
+    option the policy does not take, or a value it refuses.
 
     The factory is resolved at once (so a typo fails before any work) but each call builds a
-    new, independent policy object.
+    new, independent policy object. An entry with options builds one policy here, so that a
+    bad value fails here too.
     """
     spec = spec.strip()
     if not spec:
         raise ValueError("empty policy entry")
-    factory = _named_factory(spec)
-    if factory is not None:
-        return factory
-    if ":" in spec:
-        module_name, _, attr = spec.partition(":")
+    name, options = split_entry(spec)
+    named = _named(name)
+    if named is not None:
+        target, fixed, chain, reserved = named
+        check_keys(spec, options, chain, reserved)
+        factory = functools.partial(target, **{**fixed, **options})
+    elif ":" in name and not name.startswith(PAPER_PREFIX):
+        module_name, _, attr = name.partition(":")
         try:
             module = importlib.import_module(module_name)
         except ImportError as exc:
@@ -73,18 +112,32 @@ def policy_factory(spec: str) -> Callable[[], Policy]:
         if target is None or not callable(target):
             raise ValueError(f"policy {spec!r}: module {module_name!r} has no callable "
                              f"{attr!r}")
-        return target
-    raise ValueError(
-        f"unknown policy {spec!r}; expected one of {list(NAMED)}, level:0..{MAX_LEVEL}, "
-        "learned:PATH or module:callable")
+        if not options:
+            return target
+        check_keys(spec, options, [target])
+        factory = functools.partial(target, **options)
+    else:
+        raise ValueError(
+            f"unknown policy {spec!r}; expected one of {list(NAMED)}, level:0..{MAX_LEVEL}, "
+            f"paper:level:0..{MAX_LEVEL}, paper:estimating, learned:PATH or module:callable, "
+            "each optionally followed by ?key=value&key=value")
+    if options:
+        try:
+            factory()
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"policy {spec!r}: {exc}") from None
+    return factory
 
 
 def make_policy(spec: str) -> Policy:
     """A new policy object for one SPEC entry."""
+    spec = spec.strip()
     policy = policy_factory(spec)()
     for method in ("reset", "act"):
         if not callable(getattr(policy, method, None)):
             raise ValueError(f"policy {spec!r} has no {method}() method")
+    if OPTION_SEPARATOR in spec or spec.startswith(PAPER_PREFIX):
+        policy.name = spec  # records name the configuration, not only the class
     return policy
 
 
