@@ -12,9 +12,9 @@ import importlib
 from collections.abc import Callable
 
 from .base import Policy
+from .levels import MAX_LEVEL
 
 NAMED = ("straight", "social_force", "orca", "estimating", "estimating:bayes")
-MAX_LEVEL = 4
 
 
 def _named_factory(spec: str) -> Callable[[], Policy] | None:
