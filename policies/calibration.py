@@ -1,4 +1,4 @@
-"""Calibrating the paper's level-estimation threshold on seeded encounters (ALGORITHM.md s. 7).
+"""Calibrating the level-estimation threshold on seeded encounters (docs/method.md, section 7).
 
 An estimating walker meets, head-on, a target that walks at level 0 (straight) in half of the
 episodes and at level 1 (it yields) in the other half. Every window it scores gives the mean

@@ -1,4 +1,4 @@
-"""Estimating the target's level and acting one above it (paper section 5.3, ALGORITHM.md s. 7).
+"""Estimating the target's level and acting one above it (paper 5.3, docs/method.md, section 7).
 
 Two estimators, chosen by the constructor's ``estimator`` argument:
 
@@ -28,6 +28,7 @@ from importlib import resources
 
 import numpy as np
 
+from .levels import MAX_LEVEL
 from .prediction import straight_lines
 from .recursive import SELF, RecursiveLevelPolicy
 
@@ -101,8 +102,8 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         if not self.threshold > 0:
             raise ValueError(f"threshold must be > 0 m, got {threshold!r}")
         self.max_level = int(max_level)
-        if not 1 <= self.max_level <= 3:
-            raise ValueError(f"max_level must be in 1..3, got {max_level!r}")
+        if not 1 <= self.max_level <= MAX_LEVEL - 1:  # it acts one level above its estimate
+            raise ValueError(f"max_level must be in 1..{MAX_LEVEL - 1}, got {max_level!r}")
         self.path_noise = float(path_noise)
         self.switch_probability = float(switch_probability)
         self.remember_responses = bool(remember_responses)
@@ -136,7 +137,7 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
 
     def level_for(self, target, info) -> int:
         estimate, _ = self._estimates.get(target, (0, None))
-        return min(estimate + 1, 4)
+        return min(estimate + 1, MAX_LEVEL)
 
     @property
     def estimates(self) -> dict[str, int]:

@@ -1,4 +1,4 @@
-"""Predicting a walker "as level 0": it keeps walking as it walks (ALGORITHM.md section 5).
+"""Predicting a walker "as level 0": it keeps walking as it walks (docs/method.md, section 5).
 
 Two predictors share one interface, ``predict(window, horizon) -> (positions (H, 2),
 headings (H,))`` for the frames after the window's last one:
@@ -64,7 +64,7 @@ class HmmPredictor:
     Args:
         library: a :class:`policies.primitives.PrimitiveLibrary`.
         dims: the self dims scored (default: the trunk velocity, dims 0-2; the gait-phase
-            joints are a nuisance for recognition, see the README).
+            joints say nothing of where the walker goes and punish any phase mismatch).
         mode: synthesis mode, ``"expected"`` (deterministic) or ``"sample"``.
         scoring: what computes ``forward_loglik`` and ``viterbi`` (None: the project's
             kernels); the performance benchmark passes an hmmlearn-based one to compare.
