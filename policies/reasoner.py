@@ -59,6 +59,9 @@ class RecursiveReasoner:
             plain argmax).
         clearance: distance (m) a plan must keep from the partner's predicted path, centre to
             centre, to be taken as clear.
+        maneuver_deviation: m/s; a partner whose velocity differs by more than this from
+            straight at its goal at its preferred speed is predicted to keep its maneuver
+            (:meth:`maneuvering`) rather than to decide afresh; None: always afresh.
         scoring: what computes ``recognise``, ``viterbi_many`` (and, for the ``hmm``
             predictor, ``forward_loglik`` and ``viterbi``) with the signatures of
             :mod:`policies.primitives.kernels`; None: those kernels. Assigning
@@ -90,6 +93,7 @@ class RecursiveReasoner:
 
     @property
     def scoring(self):
+        """The scoring functions in use (the kernels module unless one was given)."""
         return self._scoring
 
     @scoring.setter
@@ -241,7 +245,8 @@ class RecursiveReasoner:
         return gaps if own.ndim > 2 else float(gaps)
 
     def sequence(self, walker: View, other: View, partner_pos, partner_head):
-        """The (T, 26) sequence of eq. 2 and its observation mask, and the observed length."""
+        """The (T, 26) sequence of eq. 2 (docs/method.md, section 4) and its observation mask, and
+        the observed length."""
         w, o = walker.window, other.window
         n_obs, horizon = len(w), len(partner_pos)
         d = self.library.means.shape[2]
