@@ -319,3 +319,29 @@ def test_partner_seen_mid_maneuver_is_modelled_as_keeping_it():
     assert reasoner.recognitions == before + 1  # a walker walking straight decides afresh
     paper = RecursiveLevelPolicy(level=2, maneuver_deviation=None).reasoner
     assert not paper.maneuvering(slowed)
+
+
+def test_levels_are_bounded_by_max_level():
+    from policies import registry
+    from policies.levels import MAX_LEVEL
+
+    assert registry.MAX_LEVEL == MAX_LEVEL
+    assert RecursiveLevelPolicy(level=MAX_LEVEL).level == MAX_LEVEL
+    for level in (-1, MAX_LEVEL + 1, 1.5, True):
+        with pytest.raises(ValueError, match="level must be an integer"):
+            RecursiveLevelPolicy(level=level)
+    with pytest.raises(ValueError, match="level must be"):
+        make_policy(f"level:{MAX_LEVEL + 1}")
+    # an estimating walker acts one level above its estimate, so it estimates below MAX_LEVEL
+    assert LevelEstimatingPolicy(max_level=MAX_LEVEL - 1).max_level == MAX_LEVEL - 1
+    with pytest.raises(ValueError, match="max_level"):
+        LevelEstimatingPolicy(max_level=MAX_LEVEL)
+
+
+def test_the_reasoner_and_scoring_names_import_from_policies_recursive():
+    from policies import reasoner, recursive, scoring
+
+    for name in ("RecursiveReasoner", "View", "Response", "_common_frames"):
+        assert getattr(recursive, name) is getattr(reasoner, name)
+    for name in ("RECOGNITION_DIMS", "scoring_floor", "floor_variances"):
+        assert getattr(recursive, name) is getattr(scoring, name)
