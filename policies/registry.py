@@ -17,10 +17,10 @@ from collections.abc import Callable
 from typing import Any
 
 from .base import Policy
+from .levels import MAX_LEVEL
 from .spec import OPTION_SEPARATOR, check_keys, split_entry
 
 NAMED = ("straight", "social_force", "orca", "estimating", "estimating:bayes")
-MAX_LEVEL = 4
 PAPER_PREFIX = "paper:"
 
 PAPER_LEVEL_OPTIONS: dict[str, Any] = {
