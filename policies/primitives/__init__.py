@@ -5,7 +5,7 @@
 
 - :func:`generate_recordings` makes the seeded demonstrations (:mod:`.demonstrations`);
 - :func:`build_library` trains one primitive per point of view on them (hmmlearn, imported only
-  then: it costs about 1.2 s);
+  then: it is slow to import);
 - :func:`load_default_library` loads the library shipped in ``policies/primitives/data``, which
   ``recursive-crowd-primitives build --seed 0 --out policies/primitives/data/default_library``
   regenerates bit for bit.
@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     )
 
 # The generator needs recursive_crowd_env, whose import pulls in gymnasium, PettingZoo and
-# pymunk (about 0.1 s): loaded on first use, so that loading the library stays cheap.
+# pymunk: loaded on first use, so that loading the library stays cheap.
 _LAZY = {name: ".demonstrations" for name in
          ("LABELS", "Demonstration", "Recording", "demonstrations_of", "generate_recordings")}
 

@@ -1,9 +1,9 @@
 """A fitted, immutable library of interaction primitives (left-to-right Gaussian HMMs).
 
 A :class:`PrimitiveLibrary` holds ``M`` hidden Markov models of ``S`` states (30 by default)
-over ``D``-dimensional state vectors (26: ``[v (3), q (20), p (3)]``, see ALGORITHM.md section 2),
-with diagonal Gaussian outputs and left-to-right transitions (``i -> i`` and ``i -> i+1`` only, the
-last state absorbing). Arrays, all float64:
+over ``D``-dimensional state vectors (26: ``[v (3), q (20), p (3)]``, see docs/method.md,
+section 2), with diagonal Gaussian outputs and left-to-right transitions (``i -> i`` and
+``i -> i+1`` only, the last state absorbing). Arrays, all float64:
 
 - ``startprob`` (M, S): initial node probabilities (training gives ``[1, 0, ..., 0]``).
 - ``transmat`` (M, S, S): node transition probabilities, zero outside the band.
@@ -22,7 +22,7 @@ deterministically (fixed zip timestamps, fixed order), so a library rebuilt from
 has the same checksum. :meth:`PrimitiveLibrary.load` validates everything and raises
 :class:`LibraryFormatError` naming the file and the problem.
 
-Scoring code (``kernels.py``) reads the lazily cached, precomputed views below
+The scoring kernels (:mod:`.kernels`) read the lazily cached, precomputed views below
 (``log_stay``, ``param_matrix``, ...); they are internal to the package and use a
 states-major layout ``(S, M)`` / column ``s * M + m`` because reductions and shifts along states
 are contiguous there.
@@ -458,7 +458,7 @@ class PrimitiveLibrary:
             variance_floor=merged_meta, info=info)
 
     # ---------------------------------------------------------------- scoring precomputation
-    # Layout for kernels.py: states-major (S, M), so that the band recursion's shift along
+    # Layout for the kernels: states-major (S, M), so that the band recursion's shift along
     # states is a contiguous row offset and sums over states vectorise across models.
 
     @cached_property

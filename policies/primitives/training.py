@@ -1,10 +1,10 @@
 """Training interaction primitives: one left-to-right Gaussian HMM per demonstration.
 
 hmmlearn trains (Baum-Welch, ``GaussianHMM(covariance_type="diag")``); the project's own
-kernels score. hmmlearn (and scikit-learn behind it) costs about 1.2 s to import, so it is
-imported inside the functions that need it, never at module import.
+kernels score. hmmlearn (and scikit-learn behind it) is slow to import, so it is imported
+inside the functions that need it, never at module import.
 
-Choices (ALGORITHM.md sections 3 and 9):
+Choices (docs/method.md, sections 3 and 9):
 
 - Topology: start in state 0 (``startprob = [1, 0, ...]``), transitions only i -> i and
   i -> i+1, the last state absorbing. hmmlearn's M-step keeps zero transitions at zero, so the
