@@ -26,18 +26,18 @@ environment hands it the paper's 26 dims, as the benchmark's environment does.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from recursive_crowd_env.constants import OBS_DIM
+from recursive_crowd_env.observations import extended_observation
+
 FORMAT = "recursive-crowd-mlp"
 VERSION = 1
 ACTIVATIONS = ("tanh", "relu", "identity")
-OBS_DIM = 26  # the paper's state vector; recursive_crowd_env.constants.OBS_DIM
-_EXTENDED_BOUND = 1000.0  # the extended observation's box in the environment
 
 
 @dataclass
@@ -117,37 +117,6 @@ class LearnedPolicy:
             self._held = self.mlp.action(self.features(observation, info))
         self._calls += 1
         return self._held.copy()
-
-
-def extended_observation(paper: np.ndarray, info: dict[str, Any], n_neighbours: int) -> np.ndarray:
-    """The environment's ``observation="extended"`` vector rebuilt from the paper's 26 dims and
-    the walker's ``info``: goal in the trunk frame, then the ``n_neighbours`` nearest walkers
-    of ``info["neighbours"]`` (all within the sensing radius) as (x, y, vx, vy, 1), nearest
-    first, zero-padded."""
-    position = np.asarray(info["position"], dtype=np.float64)
-    c, s = math.cos(float(info["heading"])), math.sin(float(info["heading"]))
-
-    def to_frame(v):
-        v = np.asarray(v, dtype=np.float64)
-        return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
-
-    goal = to_frame(np.asarray(info["goal"], dtype=np.float64) - position)
-    rows = []
-    for name, other in info.get("neighbours", {}).items():
-        offset = np.asarray(other["position"], dtype=np.float64) - position
-        rows.append((float(np.hypot(*offset)), _agent_order(name), offset, other["velocity"]))
-    rows.sort(key=lambda r: (r[0], r[1]))
-    neigh = np.zeros(5 * n_neighbours)
-    for slot, (_, _, offset, velocity) in enumerate(rows[:n_neighbours]):
-        neigh[5 * slot:5 * slot + 5] = [*to_frame(offset), *to_frame(velocity), 1.0]
-    extra = np.clip(np.concatenate([goal, neigh]), -_EXTENDED_BOUND, _EXTENDED_BOUND)
-    return np.concatenate([np.asarray(paper, dtype=np.float64), extra])
-
-
-def _agent_order(name: str) -> tuple[int, str]:
-    # Distance ties go to the lower agent index, as the environment breaks them.
-    head, _, tail = name.rpartition("_")
-    return (int(tail), head) if tail.isdigit() else (1 << 30, name)
 
 
 # -- the file format ---------------------------------------------------------------------------

@@ -99,3 +99,24 @@ def parse_spec(spec: str, n_agents: int) -> list[str]:
     for entry in dict.fromkeys(entries):
         policy_factory(entry)
     return entries
+
+
+def crowd_from_spec(spec: str, agents: list[str] | None = None):
+    """The crowd of a SPEC, as :class:`recursive_crowd_env.SingleRobotEnv` takes it.
+
+    A one-entry SPEC (``"estimating"``, ``"orca"``, ...) gives a zero-argument factory of
+    new policy objects, one per crowd walker. A SPEC of one entry per crowd walker
+    (``"straight,orca"``) needs the crowd's ``agents`` (in order; ``SingleRobotEnv.crowd``) and
+    gives a mapping agent -> factory. Unknown entries raise ``ValueError`` at once.
+    """
+    entries = [e.strip() for e in spec.split(",")]
+    if agents is None:
+        if len(entries) != 1:
+            raise ValueError(f"policy SPEC {spec!r} has {len(entries)} entries: pass the crowd's "
+                             "agents to give each its own")
+        entry = entries[0]
+        policy_factory(entry)
+        return lambda: make_policy(entry)
+    entries = parse_spec(spec, len(agents))
+    return {agent: (lambda entry=entry: make_policy(entry))
+            for agent, entry in zip(agents, entries, strict=True)}

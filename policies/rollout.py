@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from recursive_crowd_env.crowd import act_in_turn, reset_policies
+
 from .base import Policy
 
 
@@ -114,9 +116,8 @@ def run_episode(
         raise ValueError(f"policy given for unknown agent(s) {unknown}; agents are {agents}")
     observations, infos = env.reset(seed=seed)
     seeds = np.random.SeedSequence(seed).spawn(len(agents)) if seed is not None else None
-    for i, agent in enumerate(agents):
-        child = None if seeds is None else int(seeds[i].generate_state(1)[0])
-        policies[agent].reset(child)
+    reset_policies(policies, {agent: None if seeds is None else int(seeds[i].generate_state(1)[0])
+                              for i, agent in enumerate(agents)})
 
     n = len(agents)
     index = {a: i for i, a in enumerate(agents)}
@@ -169,11 +170,10 @@ def run_episode(
         step_actions = {}
         row = np.full((n, 3), np.nan)
         try:
-            for a in env.agents:
-                policy = policies[a]
-                t0 = time.perf_counter()
-                action = policy.act(observations[a], infos[a])
+            t0 = time.perf_counter()
+            for a, action in act_in_turn(policies, env.agents, observations, infos):
                 elapsed = (time.perf_counter() - t0) * 1000.0
+                policy = policies[a]
                 step_actions[a] = action
                 row[index[a]] = np.asarray(action, dtype=float).reshape(-1)[:3]
                 call_latencies[a].append(elapsed)
@@ -183,6 +183,8 @@ def run_episode(
                     record.latencies_ms[a].append(elapsed)
                     if record_decisions:
                         record.decisions[a].append({"step": step, **explanation})
+                # The next policy's time starts here, so this bookkeeping is not charged to it.
+                t0 = time.perf_counter()
         except Exception:
             if not catch_errors:
                 raise

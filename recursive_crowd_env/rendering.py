@@ -1,8 +1,8 @@
 """Drawing the crowd: frames for ``render()``, path figures and animations.
 
-Frames are rasterised with numpy alone, so ``rgb_array`` works on any headless machine. The
-``human`` mode shows frames in a matplotlib window; path figures (in the style of the paper's
-Figures 6 and 7) are drawn with matplotlib's Agg backend.
+Frames are rasterised with numpy (text with Pillow), so ``rgb_array`` works on any headless
+machine. The ``human`` mode shows frames in a matplotlib window; path figures (in the style of
+the paper's Figures 6 and 7) are drawn with matplotlib's Agg backend.
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ def colour(i: int) -> np.ndarray:
 
 
 class CrowdRenderer:
-    """Rasterises walkers (discs with a heading tick), goals (crosses) and target links."""
+    """Rasterises walkers (discs with a heading tick, their trails and names), goals (crosses),
+    target links and the simulated time."""
 
     def __init__(self, size: int = 480):
         self.size = size
@@ -35,13 +36,26 @@ class CrowdRenderer:
         return np.stack([(xy[..., 0] + half_size) * scale,
                          (half_size - xy[..., 1]) * scale], axis=-1)
 
-    def draw(self, positions, headings, alive, goals, targets, half_size, radius, goal_radius):
+    def draw(self, positions, headings, alive, goals, targets, half_size, radius, goal_radius,
+             trails=None, names=None, time=None):
+        """One frame, (size, size, 3) uint8. ``trails`` (T, N, 2) m: past positions, drawn as
+        a line in each walker's colour, faded; ``names`` label the walkers, ``time`` (s) is
+        written in a corner."""
         s = self.size
         img = np.full((s, s, 3), 250, dtype=np.uint8)
         yy, xx = np.mgrid[0:s, 0:s]
         scale = (s - 1) / (2.0 * half_size)
         px = self._to_px(positions, half_size)
         gp = self._to_px(goals, half_size)
+        if trails is not None and len(trails) > 1:
+            tp = self._to_px(trails, half_size)
+            for i in range(len(positions)):
+                if not alive[i]:
+                    continue
+                # Halfway to the background: the trail reads as the past, the disc as now.
+                faded = ((colour(i).astype(int) + 250) // 2).astype(np.uint8)
+                for a, b in zip(tp[:-1, i], tp[1:, i], strict=True):
+                    self._line(img, a, b, faded)
         for i in range(len(positions)):
             if not alive[i]:
                 continue
@@ -66,7 +80,26 @@ class CrowdRenderer:
             img[y0:y1, x0:x1][mask] = colour(i)
             tip = (cx + r * np.cos(headings[i]), cy - r * np.sin(headings[i]))
             self._line(img, (cx, cy), tip, (0, 0, 0))
+        if names is not None or time is not None:
+            img = self._text(img, px, alive, radius * scale, names, time)
         return img
+
+    @staticmethod
+    def _text(img, px, alive, r, names, time):
+        # Pillow (a matplotlib dependency) draws the text; its default bitmap font needs no
+        # font file, so headless machines render the same frames.
+        from PIL import Image, ImageDraw
+
+        image = Image.fromarray(img)
+        draw = ImageDraw.Draw(image)
+        if names is not None:
+            for i, name in enumerate(names):
+                if alive[i]:
+                    draw.text((float(px[i, 0] + r + 2), float(px[i, 1] - r - 10)), str(name),
+                              fill=(40, 40, 40))
+        if time is not None:
+            draw.text((4, 4), f"t = {time:.2f} s", fill=(0, 0, 0))
+        return np.asarray(image, dtype=np.uint8).copy()
 
     @staticmethod
     def _line(img, a, b, c):
@@ -86,6 +119,7 @@ class CrowdRenderer:
         else:
             self._image.set_data(frame)
         self._figure.canvas.draw_idle()
+        # The shortest pause that lets the window draw; the environment paces the frames.
         plt.pause(0.001)
 
     def close(self):

@@ -82,11 +82,11 @@ def make_single_env(scenario: str, crowd: str = "estimating",
     import gymnasium
     from stable_baselines3.common.monitor import Monitor
 
-    from recursive_crowd_env import SingleRobotEnv
+    from policies.gym_registration import make_single_robot_env
 
-    env = SingleRobotEnv(crowd_policies=crowd, observation="extended",
-                         n_neighbours=n_neighbours, action_repeat=action_repeat,
-                         scenario=scenario, max_cycles=max_cycles)
+    env = make_single_robot_env(crowd_policies=crowd, observation="extended",
+                                n_neighbours=n_neighbours, action_repeat=action_repeat,
+                                scenario=scenario, max_cycles=max_cycles)
     one = np.ones(3, dtype=np.float32)
     env = gymnasium.wrappers.RescaleAction(env, -one, one)
     return Monitor(env, info_keywords=("is_success",))

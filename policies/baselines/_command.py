@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from recursive_crowd_env.state_vector import wrap_angle
+
 #: Gain of the heading controller, 1/s (same gain as ``policies.base.goal_velocity``).
 YAW_GAIN = 2.0
 #: Below this planned speed (m/s) the direction of travel is not meaningful: hold the heading.
@@ -20,11 +22,6 @@ TURN_SPEED = 0.05
 #: inside ``preferred_speed * ARRIVAL_TIME`` of the goal, so a walker settles on its goal instead
 #: of overshooting and circling it.
 ARRIVAL_TIME = 0.5
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle (rad) to [-pi, pi)."""
-    return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
 
 
 def preferred_velocity(
@@ -62,7 +59,7 @@ def velocity_command(
     speed = np.hypot(vx, vy)
     yaw_rate = 0.0
     if speed > TURN_SPEED:
-        yaw_rate = yaw_gain * wrap_angle(np.arctan2(vy, vx) - heading)
+        yaw_rate = yaw_gain * float(wrap_angle(np.arctan2(vy, vx) - heading))
     return np.array([forward, lateral, yaw_rate], dtype=np.float32)
 
 

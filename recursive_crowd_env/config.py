@@ -1,0 +1,68 @@
+"""The keyword arguments of :class:`~recursive_crowd_env.crowd_env.CrowdParallelEnv` and their
+checks."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import constants as C
+
+DEFAULTS: dict[str, Any] = {
+    "scenario": "head_on",
+    "scenario_kwargs": None,
+    "max_cycles": 2000,
+    "goal_radius": 0.3,
+    "sensing_radius": C.SENSING_RADIUS,
+    "target_horizon": 5.0,
+    "partner_frame": "trunk",
+    "observation": "paper",
+    "n_neighbours": 4,
+    "progress_reward": 1.0,
+    "collision_penalty": 1.0,
+    "personal_space_penalty": 0.5,
+    "personal_space": 0.2,
+    "arrival_reward": 1.0,
+    "terminate_on_collision": False,
+    "render_mode": None,
+    "render_size": 480,
+}
+"""Every keyword argument of the parallel environment with its default (units in the class
+docstring)."""
+
+
+def check_config(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``DEFAULTS`` updated with ``kwargs``; ``ValueError`` names an unknown or bad argument."""
+    unknown = sorted(set(kwargs) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"unknown keyword argument(s) {unknown}; known: {sorted(DEFAULTS)}")
+    cfg = {**DEFAULTS, **kwargs}
+
+    def bad(name, why):
+        raise ValueError(f"keyword argument {name!r}={cfg[name]!r} {why}")
+
+    for name in ("max_cycles", "n_neighbours", "render_size"):
+        value = cfg[name]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (
+                0 if name == "n_neighbours" else 1):
+            bad(name, "must be a positive integer" if name != "n_neighbours"
+                else "must be an integer >= 0")
+    for name in ("goal_radius", "sensing_radius", "target_horizon"):
+        if not isinstance(cfg[name], (int, float)) or not np.isfinite(cfg[name]) or cfg[name] <= 0:
+            bad(name, "must be a finite number > 0")
+    for name in ("progress_reward", "collision_penalty", "personal_space_penalty",
+                 "personal_space", "arrival_reward"):
+        if not isinstance(cfg[name], (int, float)) or not np.isfinite(cfg[name]) or cfg[name] < 0:
+            bad(name, "must be a finite number >= 0")
+    if cfg["partner_frame"] not in ("trunk", "reference"):
+        bad("partner_frame", "must be 'trunk' or 'reference'")
+    if cfg["observation"] not in ("paper", "extended"):
+        bad("observation", "must be 'paper' or 'extended'")
+    if cfg["render_mode"] not in (None, "human", "rgb_array"):
+        bad("render_mode", "must be None, 'human' or 'rgb_array'")
+    if not isinstance(cfg["scenario"], str):
+        bad("scenario", "must be a scenario name")
+    if cfg["scenario_kwargs"] is not None and not isinstance(cfg["scenario_kwargs"], dict):
+        bad("scenario_kwargs", "must be a dict")
+    return cfg
