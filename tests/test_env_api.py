@@ -37,6 +37,22 @@ def test_native_parallel_env_not_a_conversion():
     assert env.metadata["render_fps"] > 0
 
 
+def test_versioned_module_as_pettingzoo_names_it():
+    from pettingzoo.utils.env import AECEnv
+
+    from recursive_crowd_env import recursive_crowd_v0
+
+    par = recursive_crowd_v0.parallel_env(scenario="crossing")
+    assert type(par).__name__ == "CrowdParallelEnv"
+    assert par.metadata["name"] == "recursive_crowd_v0"
+    for aec in (recursive_crowd_v0.env(scenario="crossing"),
+                recursive_crowd_v0.raw_env(scenario="crossing")):
+        assert isinstance(aec, AECEnv)
+        aec.reset(seed=0)
+        assert aec.agent_selection == "walker_0"
+    assert recursive_crowd_env.parallel_env is recursive_crowd_v0.parallel_env
+
+
 def _rollout(seed, steps=500, scenario="six_agents"):
     env = make(scenario, max_cycles=steps + 10)
     obs, infos = env.reset(seed=seed)

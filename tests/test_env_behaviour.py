@@ -225,6 +225,63 @@ def test_unknown_agent_in_spaces():
 
 
 # -- rendering ---------------------------------------------------------------------------
+def test_render_fps_plays_in_real_time():
+    from recursive_crowd_env import SingleRobotEnv
+    from recursive_crowd_env.constants import DT
+
+    env = recursive_crowd_env.parallel_env()
+    fps, k = env.metadata["render_fps"], env.render_every
+    assert k >= 1 and fps * k * DT == pytest.approx(1.0)
+    assert SingleRobotEnv.metadata["render_fps"] == fps
+
+
+def test_frames_draw_trails_names_and_time():
+    from recursive_crowd_env.rendering import colour
+
+    env = recursive_crowd_env.parallel_env(scenario="head_on", render_mode="rgb_array",
+                                           render_size=240)
+    env.reset(seed=0)
+    first = env.render()
+    walk = {a: np.array([1.2, 0.0, 0.0], np.float32) for a in env.agents}
+    faded = (colour(0).astype(int) + 250) // 2  # walker_0's trail colour
+    trail = []
+    for _ in range(3):
+        for _ in range(40):
+            env.step(walk)
+        trail.append(int((env.render() == faded).all(axis=2).sum()))
+    later = env.render()
+    # The trail grows behind the walker as it goes.
+    assert 0 < trail[0] < trail[1] < trail[2]
+    assert not (first == faded).all(axis=2).any()
+    # The time, top left, changes with the steps; the names are drawn next to the discs.
+    assert not np.array_equal(first[:14, :80], later[:14, :80])
+    unnamed = env._renderer.draw(
+        positions=env._physics.positions, headings=env._physics.headings,
+        alive=env._physics.alive, goals=env._goals, targets=env._targets,
+        half_size=env.layout.half_size, radius=env._physics.radius,
+        goal_radius=env.goal_radius)
+    assert (unnamed != later).any(axis=2).sum() > 50
+    env.close()
+
+
+def test_human_window_is_paced_to_real_time(monkeypatch):
+    import time
+
+    env = recursive_crowd_env.parallel_env(scenario="head_on", render_mode="human")
+    shown = []
+    monkeypatch.setattr("recursive_crowd_env.rendering.CrowdRenderer.show",
+                        lambda self, frame: shown.append(time.perf_counter()))
+    env.reset(seed=0)
+    for _ in range(4 * env.render_every):
+        env.step(still(env))
+    assert len(shown) == 5  # reset, then a frame every render_every steps
+    # Paced to a clock that does not drift: on average a frame per period, never a burst.
+    period = env.render_every * env.dt
+    assert shown[-1] - shown[0] >= 4 * period * 0.99
+    assert min(np.diff(shown)) >= period * 0.5
+    env.close()
+
+
 def test_rgb_array_rendering_headless(tmp_path):
     env = recursive_crowd_env.parallel_env(scenario="six_agents", render_mode="rgb_array",
                                            render_size=200)
