@@ -1,4 +1,4 @@
-"""Physical constants of the crowd, with units. Values follow ALGORITHM.md section 1."""
+"""Physical constants of the crowd, with units (docs/method.md, section 1)."""
 
 from __future__ import annotations
 
@@ -38,11 +38,19 @@ MAX_YAW_ACCEL = 10.0
 """Bound on the change of yaw rate, rad/s^2."""
 
 ACTION_LOW = np.array([-MAX_BACKWARD_SPEED, -MAX_LATERAL_SPEED, -MAX_YAW_RATE], dtype=np.float32)
+"""Lower bounds of an action ``(forward m/s, lateral m/s, yaw rate rad/s)``."""
 ACTION_HIGH = np.array([MAX_FORWARD_SPEED, MAX_LATERAL_SPEED, MAX_YAW_RATE], dtype=np.float32)
+"""Upper bounds of an action ``(forward m/s, lateral m/s, yaw rate rad/s)``."""
 
 OBS_DIM = 26
+"""Dimensions of the paper's state vector (unitless count)."""
 N_JOINTS = 20
+"""Joint angles in the state vector (count; each in rad)."""
 VELOCITY_DIMS = slice(0, 3)
+"""The state vector's trunk velocity ``v``: forward m/s, lateral m/s, yaw rate rad/s."""
 JOINT_DIMS = slice(3, 23)
+"""The state vector's joint angles ``q``, rad."""
 SELF_DIMS = slice(0, 23)
+"""The walker's own dims, ``[v, q]``."""
 PARTNER_DIMS = slice(23, 26)
+"""The partner dims ``p``: x m, y m, relative heading rad."""

@@ -2,7 +2,7 @@
 
 Disc bodies have no joints, yet the paper's state vector carries 20 joint angles. This model
 produces them from a walker's motion so that the same function serves the environment's
-observations and the demonstrations the interaction primitives learn from (ALGORITHM.md
+observations and the demonstrations the interaction primitives learn from (docs/method.md,
 section 2):
 
 - a gait phase advances with a cadence that grows with speed (stride frequency
@@ -160,7 +160,7 @@ _F = _TABLE[:, 4].astype(np.intp)
 _LOW, _HIGH = np.full(N_JOINTS, -np.inf), np.full(N_JOINTS, np.inf)
 _LOW[[0, 4]], _HIGH[[0, 4]] = (-_MAX_LEAN, -_MAX_NECK), (_MAX_LEAN, _MAX_NECK)
 # The scalars of the step as 0-d float64 arrays: numpy converts a Python float operand anew on
-# every call, which on a few walkers costs half as much again as the operation.
+# every call, which on a few walkers costs about as much as the operation itself.
 _REFERENCE_SPEED, _AMPLITUDE_CAP, _GRAVITY, _TWO_PI = (
     np.array(x) for x in (REFERENCE_SPEED, _MAX_AMPLITUDE, GRAVITY, 2.0 * np.pi))
 _TILED: dict[int, tuple[np.ndarray, ...]] = {}

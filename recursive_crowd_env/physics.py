@@ -31,7 +31,8 @@ _MIN_PAIR_RADIUS = COLLISION_DISTANCE + CONTACT_RELEASE_MARGIN + 1e-6
 
 GRID_MIN_AGENTS = 80
 """From this many live walkers on, close pairs are found through a uniform grid of cells instead
-of all pairs (measured break-even on this project's machines; both give the same pairs)."""
+of all pairs, past the crowd size where building the grid costs less than it saves; both give
+the same pairs."""
 
 
 def _pair_distances(positions, i, j):

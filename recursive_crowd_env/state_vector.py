@@ -1,4 +1,5 @@
-"""The paper's 26-dimensional state vector, ``x = [v (3), q (20), p (3)]`` (ALGORITHM.md s. 2).
+"""The paper's 26-dimensional state vector, ``x = [v (3), q (20), p (3)]`` (docs/method.md,
+section 2).
 
 - ``v``: forward speed (m/s), lateral speed (m/s, positive to the left) and yaw rate (rad/s,
   counter-clockwise positive) of the walker, in its own trunk frame;
@@ -33,7 +34,7 @@ a configuration that never leads to contact (unlike zeros, which would read as a
 
 
 # 0-d float64 arrays rather than Python floats: numpy converts a Python float operand anew on
-# every call, which on a few walkers costs half as much again as the operation.
+# every call, which on a few walkers costs about as much as the operation itself.
 _PI, _THREE_HALVES_PI, _TWO_PI = np.array(np.pi), np.array(1.5 * np.pi), np.array(2.0 * np.pi)
 
 
