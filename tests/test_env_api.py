@@ -144,3 +144,24 @@ def test_truncation_at_max_cycles():
     for _t in range(5):
         _, _, term, trunc, _ = env.step({a: np.zeros(3, np.float32) for a in env.agents})
     assert all(trunc.values()) and env.agents == []
+
+
+def test_infos_have_exactly_the_typed_keys():
+    from typing import get_type_hints
+
+    from recursive_crowd_env import NeighbourInfo, WalkerInfo
+
+    env = recursive_crowd_env.parallel_env(scenario="head_on")
+    _, infos = env.reset(seed=0)
+    while not any(info["neighbours"] for info in infos.values()):
+        _, _, _, _, infos = env.step({a: np.array([1.0, 0, 0], np.float32) for a in env.agents})
+    for info in infos.values():
+        assert list(info) == list(get_type_hints(WalkerInfo))
+        for neighbour in info["neighbours"].values():
+            assert list(neighbour) == list(get_type_hints(NeighbourInfo))
+
+
+def test_learned_policies_use_the_environments_extended_observation():
+    import policies.learned
+
+    assert policies.learned.extended_observation is recursive_crowd_env.extended_observation
