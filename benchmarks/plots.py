@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .harness import load_episodes, read_json
+from .rundir import load_episodes, read_json
 
 
 def _pyplot():
@@ -207,16 +207,3 @@ def plot_compare(directory: Path, n_episodes: int = 2) -> list[Path]:
         paths.insert(0, bars_png(rows, ("collision", "success", "min_distance"),
                                  directory / "plots" / "compare.png", title="compare"))
     return paths
-
-
-def plot_directory(directory: Path, n_episodes: int = 2) -> list[Path]:
-    """Redraw every plot of a run, compare or paper directory."""
-    directory = Path(directory)
-    command = read_json(directory / "config.json").get("command")
-    if command == "compare":
-        return plot_compare(directory, n_episodes)
-    if command == "paper":
-        from .paper import plot_paper
-
-        return plot_paper(directory, n_episodes)
-    return plot_run(directory, n_episodes)

@@ -1,4 +1,4 @@
-"""How well a primitive library recognises interactions (ALGORITHM.md section 4).
+"""How well a primitive library recognises interactions (docs/method.md, section 4).
 
 Two measures, each for several dimension subsets and variance floors:
 

@@ -44,16 +44,14 @@ Outputs: the markdown table on stdout, ``OUT/realdata.json`` and ``OUT/paths_<sc
 
 from __future__ import annotations
 
-import os
+from .provenance import limit_blas_threads
 
-# Many small matrix products: BLAS threads would only fight over the two cores.
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+# Many small matrix products: BLAS threads would only fight over the cores.
+limit_blas_threads()
 
 import argparse  # noqa: E402
 import hashlib  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
@@ -64,7 +62,7 @@ import numpy as np  # noqa: E402
 
 from policies.argtypes import non_negative_int, positive_int  # noqa: E402
 
-from .machine import cpu_model  # noqa: E402
+from . import provenance  # noqa: E402
 
 PROG = "recursive-crowd-bench realdata"
 N_OBS = 8
@@ -484,7 +482,7 @@ def _run(args) -> int:
         "libraries": {SYNTHETIC: {"source": args.synthetic_library or "shipped default",
                                   "primitives": len(synthetic),
                                   "checksum": synthetic.checksum}},
-        "machine": machine(),
+        "machine": provenance.machine(("numpy",)),
         "git_commit": git_commit(),
         "scenes": {},
         "timings_s": {},
@@ -572,17 +570,8 @@ def scoring_floor_of(args) -> np.ndarray:
 
 def git_commit() -> str | None:
     """The project's commit (with "+dirty" when tracked files differ), or None outside git."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                              text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=root, capture_output=True, text=True, timeout=10).stdout
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty.strip() else "")
+    commit, dirty = provenance.git_commit()
+    return None if commit is None else commit + ("+dirty" if dirty else "")
 
 
 def command_line(args) -> str:
@@ -601,11 +590,6 @@ def command_line(args) -> str:
         flag = action.option_strings[0]
         parts += [flag] if value is True else [flag, str(value)]
     return " ".join(parts)
-
-
-def machine() -> dict:
-    return {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__}
 
 
 # -- reporting --------------------------------------------------------------------------------

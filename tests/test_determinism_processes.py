@@ -91,7 +91,7 @@ def test_main_process_and_spawned_worker_give_identical_records(worker_results, 
 def ray_results():
     """A local Ray (one CPU) plays every case while this process plays its own copies.
 
-    Started as ``benchmarks.harness`` starts it for ``--backend ray`` without ``--address``:
+    Started as ``benchmarks.backends`` starts it for ``--backend ray`` without ``--address``:
     one BLAS thread and the project on the workers' PYTHONPATH; ``address="local"`` so that a
     cluster someone else started on the machine with ``ray start`` is never joined.
     """

@@ -842,7 +842,7 @@ def test_velocity_update_equals_the_first_form(special):
 
 
 def test_perf_benchmark_smoke():
-    from benchmarks import perf_env
+    from benchmarks.perf import env as perf_env
 
     result = perf_env.run_perf(counts=(2, 3), growth=(2, 6), repeats=1, min_time=0.01,
                                mpe=perf_env.mpe_env(2) is not None)

@@ -290,9 +290,9 @@ def test_emission_features_give_what_the_sequence_gives(floored, shipped, backen
 def test_decision_equals_decision_scored_with_hmmlearn(backend):
     """Level-2 agents in six_agents: sampled decisions recomputed, on the same state, with
     hmmlearn score/decode per model give the same target, primitives and plan."""
-    from benchmarks.perf import HmmlearnScoring, _level_policies, run_decisions
+    from benchmarks.perf import HmmlearnScoring, level_policies, run_decisions
 
-    log = run_decisions(_level_policies(2), "six_agents", [0], 350, scoring=HmmlearnScoring(),
+    log = run_decisions(level_policies(2), "six_agents", [0], 350, scoring=HmmlearnScoring(),
                         compare=2)
     assert len(log["agree"]) == 2
     assert all(log["agree"])
@@ -301,7 +301,7 @@ def test_decision_equals_decision_scored_with_hmmlearn(backend):
 def test_episode_with_and_without_pruning_agrees():
     """Level-1 walkers of head_on decide the same with recognise as with the full forward and
     argmax (the straightforward scoring the policies used before recognise)."""
-    from benchmarks.perf import _level_policies, run_decisions
+    from benchmarks.perf import level_policies, run_decisions
 
     def full(library, X, mask=None, start="uniform"):
         if isinstance(X, K.EmissionFeatures):  # what the reasoner passes
@@ -318,7 +318,7 @@ def test_episode_with_and_without_pruning_agrees():
         made = {}
 
         def make(agents, made=made):
-            made.update(_level_policies(1)(agents))
+            made.update(level_policies(1)(agents))
             return made
 
         K.recognise = fn
@@ -359,7 +359,7 @@ def test_common_frames_is_intersect1d():
 def test_target_selection_equals_one_prediction_per_walker():
     """select_target's one array operation over the walkers in range picks the walker, and
     the time, that one constant-velocity prediction and one path comparison per walker do."""
-    from benchmarks.perf import _level_policies, run_decisions
+    from benchmarks.perf import level_policies, run_decisions
     from policies.prediction import straight_line
     from policies.recursive import RecursiveLevelPolicy
     from recursive_crowd_env.constants import DT
@@ -387,7 +387,7 @@ def test_target_selection_equals_one_prediction_per_walker():
 
     RecursiveLevelPolicy.select_target = checking
     try:
-        run_decisions(_level_policies(1), "six_agents", [0], 400)
+        run_decisions(level_policies(1), "six_agents", [0], 400)
     finally:
         RecursiveLevelPolicy.select_target = original
     assert any(checked) and not all(checked)  # both outcomes were exercised
@@ -396,13 +396,13 @@ def test_target_selection_equals_one_prediction_per_walker():
 def test_cached_plans_are_what_synthesis_gives():
     """Every (primitive, node) plan a crowd of reasoners shares is the expected-mode synthesis
     of that node, read-only, with its side."""
-    from benchmarks.perf import _level_policies, run_decisions
+    from benchmarks.perf import level_policies, run_decisions
     from policies.recursive import RecursiveReasoner
 
     made = {}
 
     def make(agents):
-        made.update(_level_policies(2)(agents))
+        made.update(level_policies(2)(agents))
         return made
 
     run_decisions(make, "six_agents", [0], 400)

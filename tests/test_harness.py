@@ -9,16 +9,13 @@ import signal
 import numpy as np
 import pytest
 
-from benchmarks import harness, paper
-from benchmarks.harness import (
-    BenchmarkError,
-    RunSpec,
-    compact_record,
-    episode_seed,
-    load_episodes,
-    summarize,
-    yield_analysis,
-)
+from benchmarks import paper
+from benchmarks.episode import compact_record
+from benchmarks.paper_report import report as paper_report
+from benchmarks.rundir import load_episodes, prepare
+from benchmarks.runspec import BenchmarkError, CheckedRun, RunSpec, check_run, episode_seed
+from benchmarks.summary import summarize, summary_markdown
+from benchmarks.yielding import paper_sequence, yield_analysis
 from policies.base import BasePolicy, goal_velocity
 from policies.rollout import EpisodeRecord
 
@@ -174,13 +171,13 @@ def test_the_papers_sequence_needs_the_straight_walker_to_have_seen_the_yield():
         return {"agents": yield_analysis(rec)}
 
     saw = [{"step": 3, "level": 2, "target": "walker_0", "estimated_level": 1}]
-    assert harness._paper_sequence(episode(saw))
+    assert paper_sequence(episode(saw))
     assert episode(saw)["agents"]["walker_1"]["saw_partner_respond"]
     for decisions in ([],  # a walker that estimates nothing
                       [{"step": 3, "level": 1, "target": "walker_0", "estimated_level": 0}],
                       [{"step": 3, "level": 3, "target": "walker_0", "estimated_level": 2}],
                       [{"step": 8, "level": 2, "target": "walker_0", "estimated_level": 1}]):
-        assert not harness._paper_sequence(episode(decisions)), decisions
+        assert not paper_sequence(episode(decisions)), decisions
 
 
 def test_compact_record_keeps_plots_needs_in_a_few_kilobytes():
@@ -221,7 +218,8 @@ def test_resume_refuses_episodes_of_another_run(tmp_path):
     spec = RunSpec(scenario="head_on", policies="straight", episodes=3, seed=0)
     (tmp_path / "episodes.jsonl").write_text(json.dumps({"index": 0, "seed": 1}) + "\n")
     with pytest.raises(BenchmarkError, match="belongs to another run"):
-        harness.prepare(spec, tmp_path, ["straight", "straight"], resume=True)
+        prepare(CheckedRun(spec, ("walker_0", "walker_1"), ("straight", "straight")), tmp_path,
+                resume=True)
 
 
 def _episode(index, collision, yielded, error=None):
@@ -256,7 +254,7 @@ def test_summary_has_a_stable_shape_and_ignores_arrival_order():
                             "message": "RuntimeError: boom"}]
     del eps[1]
     assert summarize(spec, eps, ["level:1", "straight"])["missing"] == [1]
-    md = harness.summary_markdown(s)
+    md = summary_markdown(s)
     assert "| walker_0 | `level:1` |" in md and "## Definitions" in md
 
 
@@ -264,7 +262,7 @@ def test_check_run_names_the_problem_in_one_line():
     def problem(**kw):
         spec = RunSpec(**{"scenario": "head_on", "policies": "straight", "episodes": 1, **kw})
         with pytest.raises(BenchmarkError) as info:
-            harness.check_run(spec)
+            check_run(spec)
         assert "\n" not in str(info.value)
         return str(info.value)
 
@@ -273,7 +271,9 @@ def test_check_run_names_the_problem_in_one_line():
     assert "3 entries for 2 agents" in problem(policies="straight,orca,orca")
     assert "unknown parameter(s) ['speed']" in problem(scenario_args={"speed": 1})
     assert "positive" in problem(episodes=0)
-    assert harness.check_run(RunSpec("head_on", "orca,straight", 1)) == ["orca", "straight"]
+    checked = check_run(RunSpec("head_on", "orca,straight", 1))
+    assert checked.entries == ("orca", "straight")
+    assert checked.assignment == {"walker_0": "orca", "walker_1": "straight"}
 
 
 def test_paper_plan_shares_runs_between_experiments():
@@ -307,7 +307,7 @@ def test_paper_report_from_summaries():
     spec = RunSpec("head_on", "level:1,level:0", 4)
     summary = summarize(spec, {i: _episode(i, False, True) for i in range(4)},
                         ["level:1", "level:0"])
-    text, data = paper.report(plan, {paper.run_key("head_on", "level:1,level:0", {}): summary})
+    text, data = paper_report(plan, {paper.run_key("head_on", "level:1,level:0", {}): summary})
     assert "## 5.2 Level table" in text and "## 5.3 Six walkers" in text
     assert "0% (A 100%, B 0%)" in text
     table = data["level_table"]

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.harness import load_episodes, read_json
+from benchmarks.rundir import load_episodes, read_json
 from policies.learned import load_learned_policy, read_mlp_npz, save_mlp_npz
 from policies.primitives.library import LibraryFormatError, PrimitiveLibrary, synthetic_library
 from policies.realdata.loaders import load_tracks
@@ -299,7 +299,7 @@ def test_episodes_symlink_to_dev_zero(tmp_path):
     link = tmp_path / "episodes.jsonl"
     link.symlink_to("/dev/zero")
     _assert_dev_zero_rejected(f"""
-        from benchmarks.harness import load_episodes
+        from benchmarks.rundir import load_episodes
         call = lambda: load_episodes({str(link)!r})
     """, link)
 
@@ -342,7 +342,7 @@ def test_read_json_symlink_to_dev_zero(tmp_path):
     link = tmp_path / "summary.json"
     link.symlink_to("/dev/zero")
     _assert_dev_zero_rejected(f"""
-        from benchmarks.harness import read_json
+        from benchmarks.rundir import read_json
         call = lambda: read_json({str(link)!r})
     """, link)
 

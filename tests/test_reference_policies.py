@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import recursive_crowd_env
-from benchmarks.harness import yield_analysis
+from benchmarks.yielding import yield_analysis
 from policies.estimating import LevelEstimatingPolicy
 from policies.primitives import load_default_library
 from policies.recursive import RecursiveLevelPolicy

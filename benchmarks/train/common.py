@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import platform
 import time
 from collections.abc import Sequence
@@ -28,6 +27,8 @@ import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from policies.argtypes import positive_int
+
+from .. import provenance
 
 DEFAULT_SCENARIOS = ("head_on", "crossing")
 DEFAULT_ACTION_REPEAT = 10  # 0.1 s per decision; CrowdNav decides every 0.25 s
@@ -287,15 +288,11 @@ def export_sb3(model, vec_normalize, path: Path, *, n_neighbours: int, action_re
 
 
 def versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for name in ("numpy", "torch", "stable_baselines3", "supersuit", "ray", "gymnasium",
-                 "pettingzoo"):
-        try:
-            module = __import__(name)
-            out[name] = str(getattr(module, "__version__", "?"))
-        except ImportError:
-            continue
-    return out
+    """Python and the installed versions of the training stack (missing packages left out)."""
+    found = provenance.versions(("numpy", "torch", "stable_baselines3", "supersuit", "ray",
+                                 "gymnasium", "pettingzoo"))
+    return {"python": platform.python_version(),
+            **{name: v for name, v in found.items() if v is not None}}
 
 
 # -- curves and run records --------------------------------------------------------------------
@@ -362,8 +359,8 @@ def plot_curve(rows: Sequence[dict[str, Any]], path: Path, title: str) -> Path:
 
 
 def write_json(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, sort_keys=True, default=str) + "\n")
+    """A training record as JSON: keys sorted, anything else (paths, numpy scalars) as text."""
+    provenance.write_json(path, data, sort_keys=True, default=str)
 
 
 def drive_episode(npz: Path, scenario: str = "head_on", crowd: str = "straight",

@@ -4,19 +4,18 @@ Both environments run in the same process on the same machine with pre-drawn uni
 actions, so that only ``step()`` is timed (action sampling and resets are not). Each figure is
 the median over ``repeats`` runs of at least ``min_time`` seconds each.
 
-    python -m benchmarks.perf_env            # table: 2, 3, 6, 20, 100 walkers + growth to 500
-    python -m benchmarks.perf_env --quick    # shorter runs, smaller growth curve
-    python -m benchmarks.perf_env --json     # the same numbers as JSON
+    python -m benchmarks.perf.env            # table: 2, 3, 6, 20, 100 walkers + growth to 500
+    python -m benchmarks.perf.env --quick    # shorter runs, smaller growth curve
+    python -m benchmarks.perf.env --json     # the same numbers as JSON
 
-:func:`run_perf` returns the numbers as a JSON-serialisable dict.
+:func:`run_perf` returns the numbers as a JSON-serialisable dict; :func:`bench_env` is the
+``env`` section of ``recursive-crowd-bench perf``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import time
 from collections.abc import Sequence
@@ -24,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .machine import cpu_model
+from .. import provenance
 
 COUNTS: tuple[int, ...] = (2, 3, 6, 20, 100)
 GROWTH: tuple[int, ...] = (2, 5, 10, 20, 50, 100, 200, 300, 500)
@@ -109,24 +108,9 @@ def _rates(make, n: int, repeats: int, min_time: float, seed: int, clock) -> lis
 
 
 def load_1min() -> float | None:
-    """The 1-minute load average (None where the platform has none): on a shared machine the
-    figures mean little without it."""
-    try:
-        return os.getloadavg()[0]
-    except (OSError, AttributeError):
-        return None
-
-
-def machine() -> dict[str, Any]:
-    versions = {}
-    for mod in ("numpy", "pymunk", "pettingzoo", "mpe2"):
-        try:
-            module = __import__(mod)
-            versions[mod] = getattr(module, "__version__", getattr(module, "version", None))
-        except ImportError:
-            versions[mod] = None
-    return {"cpu": cpu_model(), "nproc": os.cpu_count(), "python": platform.python_version(),
-            "platform": platform.platform(), **versions}
+    """The 1-minute load average (None where the platform has none)."""
+    load = provenance.load_average()
+    return None if load is None else load[0]
 
 
 def run_perf(counts: Sequence[int] = COUNTS, growth: Sequence[int] = GROWTH, repeats: int = 5,
@@ -164,11 +148,21 @@ def run_perf(counts: Sequence[int] = COUNTS, growth: Sequence[int] = GROWTH, rep
     rate = {n: statistics.median(v) for n, v in crowd.items()}
     curve = [{"n": n, "crowd_steps_per_s": rate[n], "step_ms": 1e3 / rate[n],
               "cost_vs_6": rate[6] / rate[n]} for n in growth]
-    return {"machine": machine(),
+    return {"machine": provenance.machine(("numpy", "pymunk", "pettingzoo", "mpe2")),
             "settings": {"repeats": repeats, "min_time_s": min_time, "seed": seed,
                          "scenario": "random", "statistic": "median", "clock": clock},
             "rows": rows, "growth": curve, "cost_100_over_6": rate[6] / rate[100],
             "load_1min": {"start": load_start, "end": load_1min()}}
+
+
+def bench_env(quick: bool) -> dict[str, Any]:
+    """The ``env`` section of ``recursive-crowd-bench perf``."""
+    if quick:
+        res = run_perf(counts=(3, 6, 20), growth=(2, 20, 100, 200), repeats=1, min_time=0.05)
+    else:
+        res = run_perf(counts=(3, 6, 20), growth=GROWTH, repeats=5, min_time=0.5)
+    res["load_average"] = provenance.load_average()
+    return res
 
 
 def format_report(result: dict[str, Any]) -> str:

@@ -1,25 +1,14 @@
-"""Recognition speed: batched forward kernel vs the emission GEMM alone vs looping hmmlearn.
+"""The ``kernel`` section: forward log-likelihood of a window under every primitive, by the
+kernels (the active backend and the pure-numpy path), beside the emission GEMM alone (the
+floor) and a loop of hmmlearn ``score`` calls over the same models; also ``viterbi_all`` and
+``recognise`` on a level-1 sequence.
 
-Times, interleaved in one run (so background load hits all alike), the median of
+Run as a script it measures a library of any size (default: a synthetic one)::
 
-1. ``kernels.forward_loglik`` of one W-frame (100), 26-dim window against the whole library,
-2. ``kernels.emission_loglik`` of the same window (the GEMM the forward starts with),
-3. a loop of hmmlearn ``GaussianHMM.score`` over every primitive (uniform start, same
-   parameters),
+    python -m benchmarks.perf.kernel [--library PATH] [--repeats 50] [--json]
 
-plus, for reference, ``viterbi_all`` and a level-1-like sequence (window with all dims, then a
-horizon with only the partner dims). The window is cut from one primitive (its means plus
-noise along its states), so one model is near and the others are not, as in recognition.
-
-BLAS threading changes the GEMM a lot on a busy machine: with two OpenBLAS threads on a
-two-core machine that something else also uses, the 100 x 79 x 6000 GEMM went from about 1 ms
-to 15 ms. Run as a script, this module therefore sets ``OPENBLAS_NUM_THREADS`` (and the OMP /
-MKL equivalents) to 1 unless they are already set, before numpy is imported; the values in
-effect are printed.
-
-Usage::
-
-    python -m benchmarks.perf_recognition [--library PATH] [--repeats 50] [--json]
+As a script it sets one BLAS thread unless the variables are already set, before numpy is
+imported: BLAS threading changes the GEMM a lot on a busy machine.
 """
 
 from __future__ import annotations
@@ -27,67 +16,103 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import statistics
 import sys
-import time
+from collections.abc import Callable
+from typing import Any
 
-_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+from ..provenance import BLAS_THREAD_VARS, limit_blas_threads
+
 _NUMPY_PRELOADED = "numpy" in sys.modules  # then the thread settings below come too late
 if __name__ == "__main__":
-    for _var in _THREAD_VARS:
-        os.environ.setdefault(_var, "1")
+    limit_blas_threads()
 
 import numpy as np  # noqa: E402
 
-from benchmarks.machine import cpu_model  # noqa: E402
 from policies.primitives import kernels  # noqa: E402
 from policies.primitives.library import PrimitiveLibrary, synthetic_library  # noqa: E402
 
-
-def _window(lib: PrimitiveLibrary, n_frames: int, rng: np.random.Generator, m: int):
-    """A window walked through primitive m's states (its means plus its noise)."""
-    states = np.sort(rng.integers(0, lib.n_states, n_frames))
-    noise = rng.normal(size=(n_frames, lib.n_dims))
-    return lib.means[m, states] + noise * np.sqrt(lib.variances[m, states])
+from .. import provenance  # noqa: E402
+from .hmmlearn_scoring import HmmlearnScoring  # noqa: E402
+from .timing import time_interleaved, window  # noqa: E402
 
 
-def median_ms(samples: list[float]) -> float:
-    return 1e3 * statistics.median(samples)
+def bench_kernel(quick: bool, seed: int = 0) -> dict[str, Any]:
+    from policies.primitives import load_default_library
+
+    library = load_default_library()
+    rng = np.random.default_rng(seed)
+    m_true = int(rng.integers(library.n_primitives))
+    x = window(library, 100, rng, m_true)
+    level1 = np.concatenate([x, window(library, 150, rng, m_true)])
+    mask = np.zeros(level1.shape, dtype=bool)
+    mask[:100, [0, 1, 2, 23, 24, 25]] = True  # the reasoner's default recognition dims
+    mask[100:, 23:26] = True  # horizon: partner dims only
+    active = kernels.backend()
+    scoring = HmmlearnScoring()
+    models = scoring.models(library)
+
+    def with_backend(name, f):
+        def run():
+            kernels.set_backend(name)
+            try:
+                return f()
+            finally:
+                kernels.set_backend(active_request)
+        return run
+
+    active_request = "numba" if active == "numba" else "numpy"
+    cases: dict[str, Callable[[], Any]] = {
+        "emission_gemm": lambda: kernels.emission_loglik(library, x),
+        "forward": lambda: kernels.forward_loglik(library, x),
+        "viterbi_all": lambda: kernels.viterbi_all(library, x),
+        "recognise_level1": lambda: kernels.recognise(library, level1, mask=mask),
+        "forward_level1": lambda: kernels.forward_loglik(library, level1, mask=mask),
+    }
+    if active == "numba":
+        cases["forward_numpy"] = with_backend("numpy", lambda: kernels.forward_loglik(library, x))
+        cases["recognise_level1_numpy"] = with_backend(
+            "numpy", lambda: kernels.recognise(library, level1, mask=mask))
+
+    def hmmlearn_loop():
+        for h in models:
+            h.mask_ = None
+            h.score(x)
+
+    ref = np.array([h.score(x) for h in models])
+    got = kernels.forward_loglik(library, x)
+    max_rel = float(np.max(np.abs(got - ref) / np.maximum(np.abs(ref), 1e-300)))
+    rec = kernels.recognise(library, level1, mask=mask)
+    full = kernels.forward_loglik(library, level1, mask=mask)
+    repeats, hmm_repeats = (8, 1) if quick else (60, 5)
+    med, med_cpu = time_interleaved(cases, repeats, hmmlearn_loop, hmm_repeats)
+    return {
+        "library": {"n_primitives": library.n_primitives, "n_states": library.n_states,
+                    "n_dims": library.n_dims, "checksum": library.checksum},
+        "backend": active, "window_frames": 100, "level1_frames": int(level1.shape[0]),
+        "repeats": {"kernels": repeats, "hmmlearn": hmm_repeats},
+        "median_ms": med, "median_cpu_ms": med_cpu,
+        "hmmlearn_over_forward": med["hmmlearn_loop"] / med["forward"],
+        "forward_over_gemm": med["forward"] / med["emission_gemm"],
+        "hmmlearn_per_model_ms": med["hmmlearn_loop"] / library.n_primitives,
+        "forward_vs_hmmlearn_max_rel_diff": max_rel,
+        "recognise_equals_argmax": bool(rec.primitive == int(np.argmax(full))),
+        "recognise_candidates": int(rec.candidates),
+        "load_average": provenance.load_average(),
+    }
 
 
-def time_interleaved(cases: dict, repeats: int, slow, slow_repeats: int):
-    """Median wall and CPU times (ms) of ``cases`` (name -> callable) and of ``slow`` (as
-    ``"hmmlearn_loop"``), run interleaved so that load changes hit every case alike; every
-    case is called once first to warm caches and lazily built parameters."""
-    names = [*cases, "hmmlearn_loop"]
-    wall: dict[str, list[float]] = {k: [] for k in names}
-    cpu: dict[str, list[float]] = {k: [] for k in names}
-    for f in cases.values():
-        f()
-    for i in range(repeats):
-        todo = list(cases.items())
-        if i < slow_repeats:
-            todo.append(("hmmlearn_loop", slow))
-        for name, f in todo:
-            c0, t0 = time.process_time(), time.perf_counter()
-            f()
-            wall[name].append(time.perf_counter() - t0)
-            cpu[name].append(time.process_time() - c0)
-    return ({k: median_ms(v) for k, v in wall.items()},
-            {k: median_ms(v) for k, v in cpu.items()})
 
 
-def run(library: PrimitiveLibrary, n_frames: int = 100, horizon: int = 200, repeats: int = 50,
+def measure(library: PrimitiveLibrary, n_frames: int = 100, horizon: int = 200, repeats: int = 50,
         hmmlearn_repeats: int = 5, seed: int = 0) -> dict:
     """Measure and return a dict of medians (ms), ratios and a correctness check."""
     from policies.primitives.training import to_hmmlearn
 
     rng = np.random.default_rng(seed)
     m_true = int(rng.integers(library.n_primitives))
-    x = _window(library, n_frames, rng, m_true)
+    x = window(library, n_frames, rng, m_true)
     n_dims = library.n_dims
-    level1 = np.concatenate([x, _window(library, horizon, rng, m_true)])
+    level1 = np.concatenate([x, window(library, horizon, rng, m_true)])
     mask = np.zeros(level1.shape, dtype=bool)
     mask[:n_frames] = True
     mask[n_frames:, max(0, n_dims - 3):] = True  # partner dims
@@ -108,13 +133,9 @@ def run(library: PrimitiveLibrary, n_frames: int = 100, horizon: int = 200, repe
             h.score(x)
 
     med, med_cpu = time_interleaved(cases, repeats, hmmlearn_loop, hmmlearn_repeats)
-    import hmmlearn
-
     return {
-        "machine": {"nproc": os.cpu_count(), "cpu": cpu_model(),
-                    "python": platform.python_version(), "numpy": np.__version__,
-                    "hmmlearn": hmmlearn.__version__,
-                    "blas_threads_env": {k: os.environ.get(k) for k in _THREAD_VARS},
+        "machine": {**provenance.machine(("numpy", "hmmlearn")),
+                    "blas_threads_env": {k: os.environ.get(k) for k in BLAS_THREAD_VARS},
                     "numpy_imported_before_env": _NUMPY_PRELOADED},
         "library": {"n_primitives": library.n_primitives, "n_states": library.n_states,
                     "n_dims": n_dims, "checksum": library.checksum},
@@ -123,7 +144,7 @@ def run(library: PrimitiveLibrary, n_frames: int = 100, horizon: int = 200, repe
         "repeats": {"kernels": repeats, "hmmlearn": min(repeats, hmmlearn_repeats)},
         "median_ms": med,
         "median_cpu_ms": med_cpu,
-        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "load_average": provenance.load_average(),
         "ratios": {
             "forward_over_gemm": med["forward"] / med["emission_gemm"],
             "hmmlearn_over_forward": med["hmmlearn_loop"] / med["forward"],
@@ -183,7 +204,7 @@ def main(argv=None) -> int:
         lib = PrimitiveLibrary.load(args.library)
     else:
         lib = synthetic_library(n_primitives=args.n_primitives, seed=args.seed)
-    res = run(lib, n_frames=args.frames, horizon=args.horizon, repeats=args.repeats,
+    res = measure(lib, n_frames=args.frames, horizon=args.horizon, repeats=args.repeats,
               hmmlearn_repeats=args.hmmlearn_repeats, seed=args.seed)
     if args.json:
         json.dump(res, sys.stdout, indent=1)

@@ -1,0 +1,239 @@
+"""``paper.md`` and ``paper.json``: each experiment of section 5 measured, beside the paper."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .metrics import METRIC_DEFINITIONS
+from .paper import (
+    LEVELS,
+    PAPER_ESTIMATION,
+    ROLES,
+    Experiment,
+    Plan,
+    paper_level_outcome,
+    run_key,
+    spec_level_expectation,
+)
+from .summary import SUMMARY_METRICS
+from .yielding import SEQUENCE_DEFINITION, YIELD_DEFINITION
+
+
+def _stat(summary: dict[str, Any] | None, metric: str) -> dict[str, Any] | None:
+    return None if summary is None else summary["metrics"].get(metric)
+
+
+def _pct(stat: dict[str, Any] | None, ci: bool = True) -> str:
+    if not stat or stat.get("mean") is None:
+        return "-"
+    if not ci:
+        return f"{stat['mean']:.0%}"
+    lo, hi = stat["ci95"]
+    return f"{stat['mean']:.0%} [{lo:.0%}, {hi:.0%}]"
+
+
+def _avoidance(stat: dict[str, Any] | None) -> dict[str, Any] | None:
+    if not stat or stat.get("mean") is None:
+        return None
+    lo, hi = stat["ci95"]
+    return {"mean": 1.0 - stat["mean"], "ci95": [1.0 - hi, 1.0 - lo], "n": stat["n"]}
+
+
+def _yield_rate(summary: dict[str, Any] | None, agent: str) -> dict[str, Any] | None:
+    if summary is None or agent not in summary["per_agent"]:
+        return None
+    return summary["per_agent"][agent]["yielded"]
+
+
+def _maneuvers(summary: dict[str, Any] | None, agent: str) -> str:
+    if summary is None or agent not in summary["per_agent"]:
+        return "-"
+    m = summary["per_agent"][agent]["maneuvers"]
+    return f"{m['straight']}/{m['swerve_left']}/{m['swerve_right']}/{m['slow']}"
+
+
+def _patterns(summary: dict[str, Any] | None) -> str:
+    if summary is None or not summary["yield_pattern_collisions"]:
+        return "-"
+    total = max(1, summary["episodes"])
+    parts = []
+    for pattern, row in sorted(summary["yield_pattern_collisions"].items(),
+                               key=lambda kv: -kv[1]["episodes"]):
+        name = "+".join(ROLES[int(a.split("_")[1])] if a.startswith("walker_") else a
+                        for a in pattern.split("+")) if pattern != "none" else "none"
+        parts.append(f"{name} {row['episodes'] / total:.0%} ({row['collisions']} coll.)")
+    text = ", ".join(parts)
+    sequence = summary.get("paper_sequence")
+    # Only a walker that estimates levels can show the sequence (see yielding).
+    if sequence is not None and "estimating" in summary["policies"]:
+        text += f"; the paper's sequence {sequence['episodes'] / total:.0%}"
+    return text
+
+
+def _paper_outcome(paper: dict[str, Any]) -> str:
+    coll = paper.get("collision")
+    head = "collision" if coll else "no collision" if coll is not None else ""
+    return f"**{head}**: {paper['text']}" if head else paper["text"]
+
+
+def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[str, Any]]:
+    """``paper.md`` and ``paper.json``: each experiment's measurements beside the paper's."""
+    by_group: dict[str, list[Experiment]] = {}
+    for e in plan.experiments:
+        by_group.setdefault(e.group, []).append(e)
+    lines = ["# The paper's section 5, measured",
+             "",
+             f"{plan.episodes} seeded episodes per run (seed {plan.seed}); rates are means over "
+             "episodes with 95 % bootstrap intervals. Walkers A, B, ... are walker_0, "
+             "walker_1, ...; the paper ran each situation once, so its outcome is one event "
+             "beside our rate.", ""]
+    data: dict[str, Any] = {"episodes": plan.episodes, "seed": plan.seed,
+                            "max_cycles": plan.max_cycles, "experiments": []}
+
+    def summary_of(e: Experiment):
+        return summaries.get(e.run_key())
+
+    for e in plan.experiments:
+        s = summary_of(e)
+        data["experiments"].append({
+            "key": e.key, "group": e.group, "section": e.section, "title": e.title,
+            "run": f"runs/{e.run_key()}", "scenario": e.scenario,
+            "scenario_args": e.scenario_args, "policies": e.policies, "paper": e.paper,
+            "spec": e.spec,
+            "measured": None if s is None else {
+                "collision": _stat(s, "collision"),
+                "collision_avoidance": _avoidance(_stat(s, "collision")),
+                "success": _stat(s, "success"),
+                "level_estimation_accuracy": _stat(s, "level_estimation_accuracy"),
+                "yielded": {a: row["yielded"] for a, row in s["per_agent"].items()},
+                "maneuvers": {a: row["maneuvers"] for a, row in s["per_agent"].items()},
+                "yield_patterns": s["yield_pattern_collisions"],
+                "errors": len(s["errors"]),
+            }})
+
+    if "cases" in by_group:
+        lines += ["## 5.1 Interaction synthesis (Figures 5 and 6)", "",
+                  "| case | policies | collision | who yielded (share of episodes) | paper |",
+                  "|---|---|---|---|---|"]
+        for e in by_group["cases"]:
+            s = summary_of(e)
+            lines.append(f"| {e.section}: {e.title} | `{e.policies}` | "
+                         f"{_pct(_stat(s, 'collision'))} | {_patterns(s)} | "
+                         f"{_paper_outcome(e.paper)} |")
+        lines.append("")
+
+    if "levels" in by_group:
+        table = level_table(plan, summaries)
+        data["level_table"] = table
+        lines += ["## 5.2 Level table, head-on (Table 1)", "",
+                  "Measured collision rate, and how often A and B yielded, per pair of levels "
+                  "(rows: A's level, columns: B's level):", "",
+                  "| A \\ B | " + " | ".join(str(b) for b in LEVELS) + " |",
+                  "|---|" + "---|" * len(LEVELS)]
+        for a in LEVELS:
+            cells = []
+            for b in LEVELS:
+                c, ya, yb = (table[k][a][b] for k in ("collision", "yield_A", "yield_B"))
+                cells.append("-" if c is None else
+                             f"{c:.0%} (A {ya:.0%}, B {yb:.0%})" if ya is not None
+                             else f"{c:.0%}")
+            lines.append(f"| **{a}** | " + " | ".join(cells) + " |")
+        lines += ["", "The paper (Figure 7 for (0,0), (1,0), (1,1), (2,1); the odd/even rule "
+                  "of Table 1 elsewhere), and the spec's prototype collision rate where "
+                  "docs/method.md gives one:", "",
+                  "| A \\ B | " + " | ".join(str(b) for b in LEVELS) + " |",
+                  "|---|" + "---|" * len(LEVELS)]
+        for a in LEVELS:
+            cells = []
+            for b in LEVELS:
+                p = paper_level_outcome(a, b)
+                who = [r for r, agent in (("A", "walker_0"), ("B", "walker_1"))
+                       if p["yields"][agent]]
+                cell = ("collide" if p["collision"] else "pass") + \
+                    f", yields: {'+'.join(who) or 'none'}"
+                spec = spec_level_expectation(a, b)
+                if spec and spec["prototype_collision"] is not None:
+                    cell += f"; spec {spec['prototype_collision']:.0%}"
+                cells.append(cell)
+            lines.append(f"| **{a}** | " + " | ".join(cells) + " |")
+        lines.append("")
+
+    if "figure7" in by_group:
+        lines += ["## 5.2 The four pairs of Figure 7", "",
+                  "Maneuvers before the closest approach, counted over episodes as "
+                  "straight/left/right/slow.", "",
+                  "| pair | collision | A maneuvers | B maneuvers | paper | spec |",
+                  "|---|---|---|---|---|---|"]
+        for e in by_group["figure7"]:
+            s = summary_of(e)
+            spec = e.spec["text"] if e.spec else "-"
+            if e.spec and e.spec.get("prototype_collision") is not None:
+                spec = f"prototype {e.spec['prototype_collision']:.0%} collisions; " + spec
+            lines.append(f"| {e.title} | {_pct(_stat(s, 'collision'))} | "
+                         f"{_maneuvers(s, 'walker_0')} | {_maneuvers(s, 'walker_1')} | "
+                         f"{_paper_outcome(e.paper)} | {spec} |")
+        lines.append("")
+
+    if "estimation" in by_group:
+        lines += ["## 5.3 Two estimating walkers head-on (Figure 8)", "",
+                  f"Paper: {_paper_outcome(PAPER_ESTIMATION)} ({PAPER_ESTIMATION['source']}).",
+                  "", "| encounter | collision | estimation accuracy | who yielded (share, "
+                  "collisions) |", "|---|---|---|---|"]
+        for e in by_group["estimation"]:
+            s = summary_of(e)
+            lines.append(f"| {e.title} | {_pct(_stat(s, 'collision'))} | "
+                         f"{_pct(_stat(s, 'level_estimation_accuracy'))} | {_patterns(s)} |")
+        notes = [e.spec["text"] for e in by_group["estimation"] if e.spec]
+        lines += [""] + [f"Note: {n}." for n in notes] + [""]
+
+    if "six" in by_group:
+        lines += ["## 5.3 Six walkers (Figures 9 and 10)", "",
+                  "| case | policies | collision avoidance | success | estimation accuracy | "
+                  "A / B maneuvers | paper |", "|---|---|---|---|---|---|---|"]
+        for e in by_group["six"]:
+            s = summary_of(e)
+            paper = _paper_outcome(e.paper)
+            if "estimation_accuracy" in e.paper:
+                paper += (f" (avoidance {e.paper['collision_avoidance_rate']:.2f}, "
+                          f"estimation {e.paper['estimation_accuracy']:.2f})")
+            lines.append(f"| {e.section}: {e.title} | `{e.policies}` | "
+                         f"{_pct(_avoidance(_stat(s, 'collision')))} | "
+                         f"{_pct(_stat(s, 'success'))} | "
+                         f"{_pct(_stat(s, 'level_estimation_accuracy'))} | "
+                         f"{_maneuvers(s, 'walker_0')} / {_maneuvers(s, 'walker_1')} | "
+                         f"{paper} |")
+        lines.append("")
+
+    errors = {k: len(s["errors"]) for k, s in summaries.items() if s and s["errors"]}
+    if errors:
+        lines += ["## Errors", "", "Episodes ended by an exception (tracebacks in each run's "
+                  "episodes.jsonl): " + ", ".join(f"{k}: {n}" for k, n in errors.items()), ""]
+    lines += ["## Definitions", "", f"- **yielded**: {YIELD_DEFINITION}",
+              f"- **the paper's sequence**: {SEQUENCE_DEFINITION}",
+              "- **collision avoidance**: 1 - collision rate (share of episodes without any "
+              "collision), the paper's 'rate of the collision avoidance'."]
+    lines += [f"- **{name}**: {METRIC_DEFINITIONS[name]}" for name in SUMMARY_METRICS
+              if name in METRIC_DEFINITIONS]
+    lines += ["", "Each run's directory under runs/ holds its config.json, episodes.jsonl, "
+              "summary.json and summary.md."]
+    return "\n".join(lines), data
+
+
+def level_table(plan: Plan, summaries: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """5 x 5 lists (None where not run) of collision and yield rates, and the paper's rule."""
+    n = len(LEVELS)
+    table: dict[str, Any] = {k: [[None] * n for _ in range(n)]
+                             for k in ("collision", "yield_A", "yield_B")}
+    table["paper_collision"] = [[paper_level_outcome(a, b)["collision"] for b in LEVELS]
+                                for a in LEVELS]
+    for a in LEVELS:
+        for b in LEVELS:
+            s = summaries.get(run_key("head_on", f"level:{a},level:{b}", {}))
+            if s is None:
+                continue
+            c = _stat(s, "collision")
+            table["collision"][a][b] = None if c is None else c["mean"]
+            for name, agent in (("yield_A", "walker_0"), ("yield_B", "walker_1")):
+                y = _yield_rate(s, agent)
+                table[name][a][b] = None if y is None else y["mean"]
+    return table
