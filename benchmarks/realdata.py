@@ -55,7 +55,6 @@ import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -63,29 +62,25 @@ import numpy as np  # noqa: E402
 from policies.argtypes import non_negative_int, positive_int  # noqa: E402
 
 from . import provenance  # noqa: E402
+from .realdata_cases import (  # noqa: E402
+    FRAMES_PER_STEP,
+    N_OBS,
+    N_PRED,
+    REALDATA,
+    STEP_DT,
+    SYNTHETIC,
+    TRAIN_ONLY,
+    LibraryPredictors,
+    RealdataError,
+    discover_scenes,
+    evaluate,
+    rounded,
+    scene_cases,
+    summarise,
+)
+from .realdata_report import format_report, plot_cases, verdict_lines  # noqa: E402
 
 PROG = "recursive-crowd-bench realdata"
-N_OBS = 8
-N_PRED = 12
-STEP_DT = 0.4
-"""Seconds per native step assumed for every test file (the field's convention)."""
-FRAMES_PER_STEP = 40
-"""100 Hz frames per native 0.4 s step."""
-TRAIN_ONLY = "train_only"
-SAME_PEOPLE = {"eth_original": "eth"}
-"""Folder -> folder holding the same people; the first is dropped when both are present."""
-SYNTHETIC = "synthetic"
-REALDATA = "realdata"
-METHODS = ("constant_velocity", "hmm_level0", "level1")
-METHOD_TITLES = {"constant_velocity": "constant velocity", "hmm_level0": "level 0 (HMM)",
-                 "level1": "level 1"}
-LIBRARY_TITLES = {"none": "-", SYNTHETIC: "synthetic", REALDATA: "real, other scenes"}
-_GOAL_DISTANCE = 10.0
-_LEAD_IN = 1.0
-
-
-class RealdataError(Exception):
-    """A problem with the arguments or the data directory: one line, exit status 2."""
 
 
 # -- arguments --------------------------------------------------------------------------------
@@ -159,231 +154,6 @@ def run(args: argparse.Namespace) -> int:
     except (RealdataError, TrackFormatError) as exc:
         sys.stderr.write(f"{PROG}: error: {' '.join(str(exc).split())}\n")
         return 2
-
-
-# -- scenes -----------------------------------------------------------------------------------
-
-def discover_scenes(data_dir, test_scenes=None) -> tuple[list[str], dict[str, list[Path]], list]:
-    """``(test scenes, {scene: files} of every usable scene, notes)`` under ``data_dir``."""
-    from policies.realdata.loaders import scene_files
-
-    data_dir = Path(data_dir)
-    if not data_dir.is_dir():
-        raise RealdataError(f"no pedestrian data directory at {data_dir}")
-    files = scene_files(data_dir)
-    if not files:
-        raise RealdataError(f"no scene folder with track files (*.txt) under {data_dir}")
-    notes = []
-    for dup, original in SAME_PEOPLE.items():
-        if dup in files and original in files:
-            del files[dup]
-            notes.append(f"{dup}/ skipped: the same people as {original}/")
-    candidates = [s for s in files if s != TRAIN_ONLY]
-    if test_scenes:
-        for name in test_scenes:
-            if name == TRAIN_ONLY:
-                raise RealdataError(f"{TRAIN_ONLY} only ever trains; choose another test scene")
-            if name not in candidates:
-                raise RealdataError(f"no test scene {name!r} under {data_dir}; "
-                                    f"scenes there: {', '.join(candidates) or 'none'}")
-        chosen = list(dict.fromkeys(test_scenes))
-    else:
-        chosen = candidates
-    if not chosen:
-        raise RealdataError(f"no test scene under {data_dir} (only {TRAIN_ONLY})")
-    return chosen, files, notes
-
-
-# -- test cases -------------------------------------------------------------------------------
-
-@dataclass
-class Case:
-    """One prediction: ``positions`` (2, 20, 2) m, row 0 the partner (predicted), row 1 the
-    observer, steps 0-7 observed."""
-
-    scene: str
-    source: str
-    ids: tuple[int, int]
-    frames: np.ndarray
-    positions: np.ndarray
-    closest_index: int
-
-
-def scene_cases(files, scene: str, max_pairs: int, seed: int):
-    """``(cases, pairs found, pairs used, {reason: cases dropped})`` of one test scene: a
-    person tracked for less than 20 steps, or an observer not tracked over the 8 observed."""
-    from policies.realdata import extract_pairs, load_tracks
-    from policies.realdata.library import select_pairs
-
-    pairs = []
-    for path in files:
-        pairs.extend(extract_pairs(load_tracks(path, dt=STEP_DT, scene=scene)))
-    found = len(pairs)
-    pairs = select_pairs(pairs, max_pairs or None, seed)
-    cases, dropped = [], {"short_track": 0, "observer_untracked": 0}
-    for pair in pairs:
-        for person in (0, 1):
-            w = pair.raw_window(N_OBS, N_PRED, person=person)
-            if w is None:
-                dropped["short_track"] += 1
-                continue
-            if not np.all(np.isfinite(w.positions[1, :N_OBS])):
-                dropped["observer_untracked"] += 1
-                continue
-            cases.append(Case(scene, pair.source, w.ids, w.frames, w.positions,
-                              int(w.closest_index)))
-    return cases, found, len(pairs), dropped
-
-
-def observed_views(observed: np.ndarray, window: int):
-    """100 Hz :class:`View` of the partner and the observer from their (2, 8, 2) observed
-    positions, as the pairs resample tracks (same spline, heading and state vector)."""
-    # The pairs' private helpers, so that test inputs are resampled exactly as the real-data
-    # primitives' training sequences were.
-    from policies.history import Window
-    from policies.realdata.pairs import PairParams, _heading_from_velocity, _Smooth
-    from policies.recursive import View
-    from recursive_crowd_env.constants import DT
-    from recursive_crowd_env.kinematics import state_sequence
-
-    n = observed.shape[1]
-    t = np.arange(n) * STEP_DT
-    grid = np.arange((n - 1) * FRAMES_PER_STEP + 1) * DT
-    smoothing = PairParams().smoothing
-    pos, vel, head, yaw, anchors, goals = [], [], [], [], [], []
-    for k in (0, 1):
-        spline = _Smooth(t, observed[k], smoothing)
-        p, v = spline.position(grid), spline.velocity(grid)
-        lead = v[grid <= _LEAD_IN + 1e-9].mean(axis=0)
-        speed = float(np.hypot(*lead))
-        direction = lead / speed if speed > 1e-9 else np.array([1.0, 0.0])
-        h = _heading_from_velocity(v, float(np.arctan2(direction[1], direction[0])))
-        pos.append(p)
-        vel.append(v)
-        head.append(h)
-        yaw.append(np.gradient(h, DT))
-        anchors.append(p[0].copy())
-        goals.append(p[0] + _GOAL_DISTANCE * direction)
-    # The states only over the window: the gait model is a per-frame Python loop and most of
-    # the cost, and a real person's gait phase is unknown anyway.
-    w_ = slice(max(0, grid.size - window), grid.size)
-    steps = np.arange(grid.size)[w_]
-    views = []
-    for k in (0, 1):
-        o = 1 - k
-        x = state_sequence(pos[k][w_], head[k][w_], vel[k][w_], yaw[k][w_], pos[o][w_],
-                           head[o][w_], dt=DT, frame="reference", start=anchors[k],
-                           goal=goals[k])
-        w = Window(steps.copy(), pos[k][w_].copy(), head[k][w_].copy(), vel[k][w_].copy(),
-                   x[:, 0:3].copy(), x[:, 3:23].copy())
-        views.append(View(w, anchors[k], goals[k]))
-    return views[0], views[1]
-
-
-def extend_and_sample(path: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """The 12 native future positions (12, 2) of a 100 Hz path (H, 2) that starts one frame
-    after the last observation, moved so that it starts from ``start`` instead of the
-    smoothed last position, continued at its final velocity past its end."""
-    from recursive_crowd_env.constants import DT
-
-    total = N_PRED * FRAMES_PER_STEP
-    path = np.asarray(path, float)
-    h = path.shape[0]
-    if h < total:
-        last = path[-1]
-        velocity = (path[-1] - path[-2]) / DT if h >= 2 else np.zeros(2)
-        k = np.arange(1, total - h + 1)[:, None] * DT
-        path = np.concatenate([path, last + k * velocity])
-    return path[FRAMES_PER_STEP - 1:total:FRAMES_PER_STEP] + start
-
-
-def constant_velocity(observed: np.ndarray) -> np.ndarray:
-    """(12, 2): the last observed native step repeated."""
-    step = observed[-1] - observed[-2]
-    return observed[-1] + np.arange(1, N_PRED + 1)[:, None] * step
-
-
-class LibraryPredictors:
-    """Level-0 and level-1 predictions of one library, floored as the reference policies
-    score."""
-
-    def __init__(self, library, horizon: int, observer_predictor: str, floor: np.ndarray):
-        from policies.prediction import HmmPredictor
-        from policies.recursive import RecursiveReasoner, floor_variances
-
-        scored = floor_variances(library, floor)
-        self.horizon = int(horizon)
-        self.level0 = HmmPredictor(scored)
-        self.reasoner = RecursiveReasoner(scored, horizon=self.horizon,
-                                          predictor=observer_predictor)
-
-    def predict(self, partner, observer):
-        """``{"hmm_level0": (H, 2), "level1": (H, 2)}`` 100 Hz paths of the partner."""
-        p0, _ = self.level0.predict(partner.window, self.horizon)
-        p1, _, _ = self.reasoner.predict(partner, observer, level=1)
-        return {"hmm_level0": p0, "level1": p1}
-
-
-def evaluate(cases: list[Case], predictors: dict, window: int):
-    """Per case: the 12 predicted positions of every (method, library) and the errors.
-
-    Returns ``(predictions {(method, library): (N, 12, 2)}, errors {(method, library): (N, 12)})``.
-    """
-    keys = [("constant_velocity", "none")] + [(m, lib) for lib in predictors
-                                              for m in ("hmm_level0", "level1")]
-    preds = {k: np.zeros((len(cases), N_PRED, 2)) for k in keys}
-    for i, case in enumerate(cases):
-        obs = case.positions[:, :N_OBS]
-        preds[("constant_velocity", "none")][i] = constant_velocity(obs[0])
-        if predictors:
-            partner, observer = observed_views(obs, window)
-            start = obs[0, -1] - partner.window.positions[-1]
-            for lib, pred in predictors.items():
-                for method, path in pred.predict(partner, observer).items():
-                    preds[(method, lib)][i] = extend_and_sample(path, start)
-    truth = np.stack([c.positions[0, N_OBS:] for c in cases]) if cases else \
-        np.zeros((0, N_PRED, 2))
-    errors = {k: np.hypot(*(v - truth).transpose(2, 0, 1)) for k, v in preds.items()}
-    return preds, errors
-
-
-# -- statistics -------------------------------------------------------------------------------
-
-def _bootstrap_mean(values: np.ndarray, rng, n_boot: int = 2000) -> tuple[float, float]:
-    if values.size < 2:
-        return float("nan"), float("nan")
-    idx = rng.integers(0, values.size, size=(n_boot, values.size))
-    means = values[idx].mean(axis=1)
-    lo, hi = np.percentile(means, [2.5, 97.5])
-    return float(lo), float(hi)
-
-
-def summarise(errors: dict, seed: int) -> dict:
-    """``{method: {library: {"ade", "fde", ...}}}`` of one scene, m: the mean error at each of
-    the 12 steps, and for the HMM methods the paired difference of ADE to constant velocity
-    (mean and 95 % bootstrap interval) and the share of cases closer than constant velocity."""
-    rng = np.random.default_rng(seed)
-    cv_ade = errors[("constant_velocity", "none")].mean(axis=1)
-    out: dict = {}
-    for (method, lib), err in errors.items():
-        ade, fde = err.mean(axis=1), err[:, -1]
-        if ade.size == 0:
-            out.setdefault(method, {})[lib] = {"ade": None, "fde": None}
-            continue
-        entry = {"ade": _r(ade.mean()), "fde": _r(fde.mean()),
-                 "error_by_step": [_r(x, 3) for x in err.mean(axis=0)]}
-        if method != "constant_velocity":
-            diff = ade - cv_ade
-            lo, hi = _bootstrap_mean(diff, rng)
-            entry.update({"ade_minus_cv": _r(diff.mean()), "ade_minus_cv_ci95": [_r(lo), _r(hi)],
-                          "closer_than_cv": _r(np.mean(diff < 0))})
-        out.setdefault(method, {})[lib] = entry
-    return out
-
-
-def _r(x, digits: int = 4):
-    x = float(x)
-    return round(x, digits) if np.isfinite(x) else None
 
 
 # -- libraries --------------------------------------------------------------------------------
@@ -474,9 +244,9 @@ def _run(args) -> int:
             "observer_predictor": args.observer_predictor,
             "max_pairs": args.max_pairs or None, "max_test_pairs": args.max_test_pairs or None,
             "seed": args.seed,
-            "scoring_floor_sd": {"velocity": _r(np.sqrt(floor[0]), 4),
-                                 "joints": _r(np.sqrt(floor[3]), 4),
-                                 "partner": _r(np.sqrt(floor[23]), 4)},
+            "scoring_floor_sd": {"velocity": rounded(np.sqrt(floor[0]), 4),
+                                 "joints": rounded(np.sqrt(floor[3]), 4),
+                                 "partner": rounded(np.sqrt(floor[23]), 4)},
         },
         "notes": notes,
         "libraries": {SYNTHETIC: {"source": args.synthetic_library or "shipped default",
@@ -590,139 +360,6 @@ def command_line(args) -> str:
         flag = action.option_strings[0]
         parts += [flag] if value is True else [flag, str(value)]
     return " ".join(parts)
-
-
-# -- reporting --------------------------------------------------------------------------------
-
-def _keys(report) -> list[tuple[str, str]]:
-    keys = [("constant_velocity", "none")]
-    for method in ("hmm_level0", "level1"):
-        for lib in (SYNTHETIC, REALDATA):
-            if any(lib in s["methods"].get(method, {}) for s in report["scenes"].values()):
-                keys.append((method, lib))
-    return keys
-
-
-def _entry(scene_report, method, lib):
-    return scene_report["methods"].get(method, {}).get(lib)
-
-
-def format_report(report) -> str:
-    scenes = list(report["scenes"])
-    keys = _keys(report)
-    head = "| method | library | " + " | ".join(scenes) + " | mean |"
-    sep = "|---|---|" + "---|" * (len(scenes) + 1)
-    lines = [f"ADE / FDE, m ({N_OBS} observed steps, {N_PRED} predicted, {STEP_DT} s per step; "
-             f"primitives synthesise {report['protocol']['horizon_frames'] / 100:g} s, then "
-             "constant velocity)", "", head, sep]
-    for method, lib in keys:
-        cells, ades, fdes = [], [], []
-        for s in scenes:
-            e = _entry(report["scenes"][s], method, lib)
-            if e is None or e["ade"] is None:
-                cells.append("n/a")
-                continue
-            cells.append(f"{e['ade']:.2f} / {e['fde']:.2f}")
-            ades.append(e["ade"])
-            fdes.append(e["fde"])
-        mean = f"{np.mean(ades):.2f} / {np.mean(fdes):.2f}" if len(ades) == len(scenes) \
-            else "n/a"
-        lines.append(f"| {METHOD_TITLES[method]} | {LIBRARY_TITLES[lib]} | "
-                     + " | ".join(cells) + f" | {mean} |")
-    lines.append("| encounters (cases) | | " + " | ".join(
-        f"{report['scenes'][s]['pairs']} ({report['scenes'][s]['cases']})" for s in scenes)
-        + " | |")
-    lines += ["", "ADE minus constant velocity, m [95 % bootstrap interval]; share of cases "
-              "closer than constant velocity", "", head, sep]
-    for method, lib in keys[1:]:
-        cells = []
-        for s in scenes:
-            e = _entry(report["scenes"][s], method, lib)
-            if e is None or e.get("ade_minus_cv") is None:
-                cells.append("n/a")
-                continue
-            lo, hi = e["ade_minus_cv_ci95"]
-            ci = f" [{lo:+.2f}, {hi:+.2f}]" if lo is not None else ""
-            cells.append(f"{e['ade_minus_cv']:+.2f}{ci}; {100 * e['closer_than_cv']:.0f} %")
-        lines.append(f"| {METHOD_TITLES[method]} | {LIBRARY_TITLES[lib]} | "
-                     + " | ".join(cells) + " | |")
-    lines += ["", *verdict_lines(report)]
-    if report["notes"]:
-        lines += ["", "Notes: " + "; ".join(report["notes"]) + "."]
-    return "\n".join(lines) + "\n"
-
-
-def verdict_lines(report) -> list[str]:
-    """Where each HMM prediction beats constant velocity on ADE (the 95 % interval of the
-    paired difference below zero), where it loses (above zero) and where it is a tie."""
-    out = []
-    for method, lib in _keys(report)[1:]:
-        better, worse, tie = [], [], []
-        for s, sr in report["scenes"].items():
-            e = _entry(sr, method, lib)
-            if e is None or e.get("ade_minus_cv") is None:
-                continue
-            lo, hi = e["ade_minus_cv_ci95"]
-            if hi is not None and hi < 0:
-                better.append(s)
-            elif lo is not None and lo > 0:
-                worse.append(s)
-            else:
-                tie.append(s)
-        parts = [f"beats constant velocity on {', '.join(better)}" if better else
-                 "beats constant velocity on no scene"]
-        if worse:
-            parts.append(f"is worse on {', '.join(worse)}")
-        if tie:
-            parts.append(f"no clear difference on {', '.join(tie)}")
-        out.append(f"- {METHOD_TITLES[method]}, {LIBRARY_TITLES[lib]} library: "
-                   + "; ".join(parts) + ".")
-    return out
-
-
-def plot_cases(path: Path, scene: str, cases, preds, errors, n: int):
-    """Up to ``n`` cases, chosen at quantiles of the constant-velocity error (typical to hard,
-    not the ones that flatter a method), their real and predicted paths; the file written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cv = errors[("constant_velocity", "none")].mean(axis=1)
-    order = np.argsort(cv)
-    quantiles = np.linspace(0.25, 0.95, n) if n > 1 else np.array([0.5])
-    picks = list(dict.fromkeys(int(order[int(q * (len(order) - 1))]) for q in quantiles))
-    styles = {("constant_velocity", "none"): ("tab:gray", "--"),
-              ("hmm_level0", SYNTHETIC): ("tab:blue", "-"),
-              ("hmm_level0", REALDATA): ("tab:cyan", "-"),
-              ("level1", SYNTHETIC): ("tab:red", "-"),
-              ("level1", REALDATA): ("tab:orange", "-")}
-    fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 4.4), squeeze=False)
-    for ax, i in zip(axes[0], picks, strict=True):
-        c = cases[i]
-        obs, fut = c.positions[:, :N_OBS], c.positions[:, N_OBS:]
-        ax.plot(*obs[0].T, "k.-", label="partner, observed")
-        ax.plot(*np.vstack([obs[0, -1:], fut[0]]).T, "g.-", label="partner, real future")
-        other = c.positions[1]
-        ax.plot(*other[np.isfinite(other[:, 0])].T, ".:", color="0.6", label="observer")
-        for key, pred in preds.items():
-            colour, ls = styles.get(key, ("k", "-"))
-            lib = "" if key[1] == "none" else f" ({LIBRARY_TITLES[key[1]]})"
-            ax.plot(*np.vstack([obs[0, -1:], pred[i]]).T, ls, color=colour, lw=1.2,
-                    label=f"{METHOD_TITLES[key[0]]}{lib}")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"{c.source} {c.ids[0]} (vs {c.ids[1]}): CV ADE {cv[i]:.2f} m",
-                     fontsize=9)
-        ax.set_xlabel("x, m")
-    axes[0, 0].set_ylabel("y, m")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
-    fig.suptitle(f"{scene}: predicted versus real paths (8 observed, 12 predicted steps)",
-                 fontsize=10)
-    fig.tight_layout(rect=(0, 0.12, 1, 0.95))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 if __name__ == "__main__":

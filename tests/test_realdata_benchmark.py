@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from benchmarks import realdata as rd
+from benchmarks import realdata_cases
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "pedestrians"
 TINY = ["--max-pairs", "2", "--train-states", "5", "--train-iter", "3", "--jobs", "1"]
@@ -144,13 +145,13 @@ def test_bad_data_dirs_exit_2(tmp_path, capsys, setup, args, message):
 
 def test_constant_velocity_and_extension_on_a_straight_line():
     observed = np.array([[1.0, 2.0]]) + np.arange(8)[:, None] * np.array([[0.3, -0.4]])
-    pred = rd.constant_velocity(observed)
+    pred = realdata_cases.constant_velocity(observed)
     expected = observed[-1] + np.arange(1, 13)[:, None] * np.array([0.3, -0.4])
     np.testing.assert_allclose(pred, expected)
     # A 100 Hz path of 200 frames at 1 m/s, continued at its final velocity to 4.8 s.
     velocity = np.array([0.6, 0.8])
     path = np.arange(1, 201)[:, None] * 0.01 * velocity
-    sampled = rd.extend_and_sample(path, np.array([5.0, 5.0]))
+    sampled = realdata_cases.extend_and_sample(path, np.array([5.0, 5.0]))
     np.testing.assert_allclose(sampled, 5.0 + np.arange(1, 13)[:, None] * 0.4 * velocity,
                                atol=1e-9)
 
@@ -159,7 +160,7 @@ def test_observed_views_of_straight_walkers():
     t = np.arange(8) * 0.4
     partner = np.stack([1.2 * t, np.zeros(8)], axis=1)
     observer = np.stack([np.full(8, 5.0), -4.0 + 1.0 * t], axis=1)
-    p, o = rd.observed_views(np.stack([partner, observer]), window=100)
+    p, o = realdata_cases.observed_views(np.stack([partner, observer]), window=100)
     assert len(p.window) == 100 and np.array_equal(p.window.steps, o.window.steps)
     np.testing.assert_allclose(p.window.trunk_velocities[:, 0], 1.2, atol=1e-6)
     np.testing.assert_allclose(p.window.trunk_velocities[:, 1:], 0.0, atol=1e-6)
