@@ -126,8 +126,8 @@ _LO, _HI, _OFFSET = _head_on_defaults()
 _MID = round((_LO + _HI) / 2, 3)
 _FAST = [round(_LO - 0.1, 3), round(_HI + 0.2, 3)]
 HEAD_ON_EXACT = {"speed_range": [_MID, _MID], "lateral_offset_range": [0.0, 0.0]}
-# The spec (section 7) asks for asymmetric encounters beside the exactly symmetric one; speeds
-# are set around head_on's own default so that only the asymmetry changes.
+# The method (docs/method.md, section 7) asks for asymmetric encounters beside the exactly
+# symmetric one; speeds are set around head_on's own default so that only the asymmetry changes.
 ESTIMATION_ENCOUNTERS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("exact", f"exactly symmetric head-on (both {_MID} m/s, no offset)", HEAD_ON_EXACT),
     ("default", f"head_on defaults (speeds {_LO}-{_HI} m/s, offset {_OFFSET[0]} to "

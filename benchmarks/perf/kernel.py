@@ -188,7 +188,8 @@ def _print(res: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.perf.kernel",
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--library", help="library path (without or with .npz/.json); default: a "
                                       "synthetic 200-primitive library")
     ap.add_argument("--n-primitives", type=int, default=200,
