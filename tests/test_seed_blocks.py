@@ -6,7 +6,7 @@ from benchmarks.seed_blocks import CHECKED_EPISODES, REPORTING_SEED, TUNING_SEED
 
 
 def _episode_seeds(base: int, n: int) -> np.ndarray:
-    from benchmarks.harness import episode_seed
+    from benchmarks.runspec import episode_seed
 
     return np.array([episode_seed(base, i) for i in range(n)], dtype=np.uint64)
 
