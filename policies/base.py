@@ -11,6 +11,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from recursive_crowd_env.infos import WalkerInfo
+
 
 @runtime_checkable
 class Policy(Protocol):
@@ -28,7 +30,7 @@ class Policy(Protocol):
 
     def reset(self, seed: int | None = None) -> None: ...
 
-    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray: ...
+    def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray: ...
 
 
 class BasePolicy:
@@ -44,11 +46,11 @@ class BasePolicy:
         self.rng = np.random.default_rng(seed)
         self.explanation = None
 
-    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+    def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         raise NotImplementedError
 
 
-def goal_velocity(info: dict[str, Any], speed: float | None = None) -> np.ndarray:
+def goal_velocity(info: WalkerInfo, speed: float | None = None) -> np.ndarray:
     """Trunk-frame command that walks straight at the goal at ``speed`` (default: preferred).
 
     Turning is asked for as a yaw rate proportional to the bearing error (gain 2 /s), clipped by

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from recursive_crowd_env.constants import OBS_DIM
+from recursive_crowd_env.infos import WalkerInfo
 from recursive_crowd_env.observations import extended_observation
 
 FORMAT = "recursive-crowd-mlp"
@@ -103,7 +104,7 @@ class LearnedPolicy:
         self._held = None
         self.explanation = None
 
-    def features(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+    def features(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         observation = np.asarray(observation, dtype=np.float64).reshape(-1)
         if observation.shape == (self.dim,):
             return observation
@@ -112,7 +113,7 @@ class LearnedPolicy:
         raise ValueError(f"policy {self.name!r} was trained on {self.dim}-dim {self.kind!r} "
                          f"observations and got shape {observation.shape}")
 
-    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+    def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         if self._held is None or self._calls % self.repeat == 0:
             self._held = self.mlp.action(self.features(observation, info))
         self._calls += 1

@@ -8,10 +8,9 @@ the direction of travel so that the walker ends up walking forwards rather than 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from recursive_crowd_env.infos import WalkerInfo
 from recursive_crowd_env.state_vector import wrap_angle
 
 #: Gain of the heading controller, 1/s (same gain as ``policies.base.goal_velocity``).
@@ -25,7 +24,7 @@ ARRIVAL_TIME = 0.5
 
 
 def preferred_velocity(
-    info: dict[str, Any], speed: float | None = None, arrival_time: float = ARRIVAL_TIME
+    info: WalkerInfo, speed: float | None = None, arrival_time: float = ARRIVAL_TIME
 ) -> np.ndarray:
     """World-frame velocity (m/s, (2,)) straight at the goal at the preferred speed.
 
@@ -63,7 +62,7 @@ def velocity_command(
     return np.array([forward, lateral, yaw_rate], dtype=np.float32)
 
 
-def neighbour_arrays(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+def neighbour_arrays(info: WalkerInfo) -> tuple[np.ndarray, np.ndarray]:
     """Positions (K, 2) m and velocities (K, 2) m/s of the neighbours listed in ``info``."""
     neighbours = info.get("neighbours") or {}
     if not neighbours:

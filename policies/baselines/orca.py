@@ -16,9 +16,10 @@ overhead on 2-vectors would dominate.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
+
+from recursive_crowd_env.infos import WalkerInfo
 
 from ..base import BasePolicy
 from ._command import neighbour_arrays, preferred_velocity, velocity_command
@@ -297,7 +298,7 @@ class OrcaPolicy(BasePolicy):
         self.safety_margin = safety_margin
         self.time_step = time_step
 
-    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+    def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         self.explanation = None
         speed = float(info["preferred_speed"])
         max_speed = speed if self.max_speed is None else float(self.max_speed)

@@ -25,9 +25,10 @@ internal model velocity, which is the commanded velocity.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
+
+from recursive_crowd_env.infos import WalkerInfo
 
 from ..base import BasePolicy
 from ._command import neighbour_arrays, preferred_velocity, velocity_command
@@ -178,7 +179,7 @@ class SocialForcePolicy(BasePolicy):
         super().reset(seed)
         self._velocity = None
 
-    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+    def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         self.explanation = None
         if self._velocity is None:
             self._velocity = np.asarray(info["velocity"], dtype=float).copy()

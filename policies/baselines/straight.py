@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+
+from recursive_crowd_env.infos import WalkerInfo
 
 from ..base import BasePolicy, goal_velocity
 
@@ -19,7 +19,7 @@ class StraightPolicy(BasePolicy):
 
     name = "straight"
 
-    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+    def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         if self.explanation is None:
             self.explanation = {"level": 0}
         return goal_velocity(info)
