@@ -1,4 +1,5 @@
-"""Property-based tests of the environment: random scenarios, agent counts, seeds and action
+"""Property-based tests of the environment: random scenarios, their parameters (defaults and
+values anywhere within their declared bounds, often at a bound), agent counts, seeds and action
 sequences (at, beyond and far beyond the bounds, zero), walkers spawned touching.
 
 Promises checked at every step of every generated episode:
@@ -33,7 +34,9 @@ from recursive_crowd_env.constants import (
     WALKER_RADIUS,
 )
 from recursive_crowd_env.physics import CONTACT_RELEASE_MARGIN
-from recursive_crowd_env.scenarios import make_scenario
+from recursive_crowd_env.scenarios import SCENARIOS, make_scenario
+from recursive_crowd_env.scenarios.base import Number, Range
+from recursive_crowd_env.scenarios.random import _min_size
 
 SETTINGS = settings(max_examples=120, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -81,17 +84,47 @@ def custom_kwargs(draw):
     return kw
 
 
+def _value_inside(draw, check, values):
+    """A value inside a :class:`Number` or :class:`Range` check's bounds, often at a bound."""
+    lo, hi = check.limits(values)
+    if isinstance(check, Number) and check.integer:
+        return draw(st.integers(math.ceil(lo), math.floor(hi)))
+    inside = st.sampled_from([lo, hi]) | st.floats(lo, hi)
+    if isinstance(check, Range):
+        return tuple(sorted((draw(inside), draw(inside))))
+    if check.open_low:
+        inside = st.sampled_from([hi]) | st.floats(lo, hi, exclude_min=True)
+    return draw(inside)
+
+
+@st.composite
+def scenario_params(draw, name, count=None):
+    """Parameters of scenario ``name``: each its default or drawn within its declared bounds
+    (``count``: the range of ``n_agents``, kept small for speed)."""
+    values = {}
+    for key, param in SCENARIOS[name].params.items():
+        values[key] = param.default
+        if key == "n_agents":
+            values[key] = draw(st.integers(*count))
+        elif key == "size":  # random's: None (its default) or a side the walkers fit in
+            if draw(st.booleans()):
+                values[key] = draw(st.floats(_min_size(values), 40.0, exclude_min=True))
+        elif isinstance(param.check, Number | Range) and (
+                param.check(param.default, values) is not None or draw(st.booleans())):
+            # (a bound that depends on an earlier parameter may exclude the default)
+            values[key] = _value_inside(draw, param.check, values)
+    return values
+
+
 @st.composite
 def episodes(draw):
     name = draw(st.sampled_from(["head_on", "crossing", "paper_case1", "six_agents", "circle",
                                  "random", "custom", "custom"]))
-    scenario_kwargs = None
-    if name == "circle":
-        scenario_kwargs = {"n_agents": draw(st.integers(2, 12))}
-    elif name == "random":
-        scenario_kwargs = {"n_agents": draw(st.integers(1, 9))}
-    elif name == "custom":
+    if name == "custom":
         scenario_kwargs = draw(custom_kwargs())
+    else:
+        counts = {"circle": (2, 12), "random": (1, 9)}
+        scenario_kwargs = draw(scenario_params(name, counts.get(name)))
     env_kwargs = {
         "scenario": name, "scenario_kwargs": scenario_kwargs,
         "max_cycles": draw(st.integers(1, 150)),

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+
+from ..constants import WALKER_RADIUS
 
 DEFAULT_SPEEDS = (0.8, 1.0)
 """Default range of preferred speeds, m/s: an unhurried walk. With the paper's 2.5 m sensing
@@ -34,51 +38,102 @@ class Layout:
         return int(self.starts.shape[0])
 
 
+MAX_HALF_SIZE = 250.0
+"""Largest half side of a scenario's world, m. Every parameter's bounds keep the world within
+it, so a goal in the walker's frame (at most the world's diagonal away) stays inside the
+extended observation's range and every coordinate stays far from float overflow."""
+
+WALL_MARGIN = 2 * WALKER_RADIUS
+"""Least distance from every start and goal to the walls, m: a walker's disc fits between."""
+
+Bound = float | Callable[[dict[str, Any]], float]
+"""A limit of a parameter: a number, or a function of the scenario's values (the parameters
+declared before it are already checked) for limits that depend on another parameter."""
+
+
+def _limit(bound: Bound, values: dict[str, Any]) -> float:
+    return float(bound(values)) if callable(bound) else float(bound)
+
+
+def _interval(lo: float, hi: float, open_low: bool, unit: str) -> str:
+    text = f"{'(' if open_low else '['}{lo:.6g}, {hi:.6g}]"
+    return f"{text} {unit}".rstrip()
+
+
+@dataclass(frozen=True)
+class Number:
+    """A finite number in ``[low, high]`` (``(low, high]`` with ``open_low``); an integer with
+    ``integer``; ``None`` allowed with ``optional`` (the scenario then picks the value)."""
+
+    low: Bound
+    high: Bound
+    unit: str = ""
+    integer: bool = False
+    open_low: bool = False
+    optional: bool = False
+
+    def limits(self, values: dict[str, Any]) -> tuple[float, float]:
+        return _limit(self.low, values), _limit(self.high, values)
+
+    def __call__(self, value, values: dict[str, Any]) -> str | None:
+        if value is None and self.optional:
+            return None
+        lo, hi = self.limits(values)
+        kind = "an integer" if self.integer else "a finite number"
+        problem = f"must be {kind} in {_interval(lo, hi, self.open_low, self.unit)}"
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            return problem
+        if self.integer and int(value) != value:
+            return problem
+        x = float(value)
+        if not (math.isfinite(x) and x <= hi and (x > lo if self.open_low else x >= lo)):
+            return problem
+        return None
+
+
+@dataclass(frozen=True)
+class Range:
+    """A pair ``(low, high)`` with ``low <= high``, both finite and in ``[low, high]`` of the
+    bounds."""
+
+    low: Bound
+    high: Bound
+    unit: str = ""
+
+    def limits(self, values: dict[str, Any]) -> tuple[float, float]:
+        return _limit(self.low, values), _limit(self.high, values)
+
+    def __call__(self, value, values: dict[str, Any]) -> str | None:
+        lo, hi = self.limits(values)
+        problem = (f"must be a pair (low, high) with low <= high, both in "
+                   f"{_interval(lo, hi, False, self.unit)}")
+        try:
+            a, b = (float(v) for v in value)
+        except (TypeError, ValueError):
+            return problem
+        return None if lo <= a <= b <= hi else problem
+
+
 @dataclass(frozen=True)
 class Param:
-    """One scenario parameter: its default, a check, and what it means (with units)."""
+    """One scenario parameter: its default, what it means (with units) and its check.
+
+    ``check(value, values)`` returns ``None`` or what is wrong ("must be ..." with the valid
+    range); ``values`` holds every parameter, those declared earlier already checked.
+    :class:`Number` and :class:`Range` are the checks of numeric parameters.
+    """
 
     default: Any
     doc: str
-    check: Any = None  # callable(value) -> error string or None
+    check: Callable[[Any, dict[str, Any]], str | None] | None = None
 
 
-def positive(value) -> str | None:
-    return None if float(value) > 0 else "must be > 0"
-
-
-def non_negative(value) -> str | None:
-    return None if float(value) >= 0 else "must be >= 0"
-
-
-def agent_count(minimum: int):
-    def check(value) -> str | None:
-        if isinstance(value, bool) or int(value) != value or int(value) < minimum:
-            return f"must be an integer >= {minimum}"
-        return None
-    return check
-
-
-def speed_range(value) -> str | None:
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        return "must be a pair (low, high) of speeds in m/s"
-    if not 0.1 <= lo <= hi <= 2.0:
-        return "must satisfy 0.1 <= low <= high <= 2.0 m/s"
-    return None
-
-
-def symmetric_range(value) -> str | None:
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        return "must be a pair (low, high)"
-    return None if lo <= hi else "must satisfy low <= high"
+def speed_range() -> Range:
+    return Range(0.1, 2.0, "m/s")
 
 
 def one_of(*choices):
-    def check(value) -> str | None:
+    def check(value, values) -> str | None:
         return None if value in choices else f"must be one of {list(choices)}"
     return check
 
@@ -104,8 +159,8 @@ class Scenario:
         for key, param in cls.params.items():
             if param.check is not None:
                 try:
-                    problem = param.check(values[key])
-                except (TypeError, ValueError):
+                    problem = param.check(values[key], values)
+                except (TypeError, ValueError, OverflowError):
                     problem = "has the wrong type"
                 if problem:
                     raise ValueError(
@@ -125,9 +180,14 @@ def heading_towards(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
 
 
 def make_layout(starts, goals, speeds, half_size, roles=()) -> Layout:
+    """The layout, its world ``half_size`` widened where needed so that every start and goal
+    lies at least :data:`WALL_MARGIN` inside the walls (for the parameters' extreme values;
+    the defaults' worlds already hold theirs, so they keep their size)."""
     starts = np.asarray(starts, dtype=float)
     goals = np.asarray(goals, dtype=float)
     speeds = np.asarray(speeds, dtype=float)
+    extent = max(float(np.max(np.abs(starts))), float(np.max(np.abs(goals))))
+    half_size = max(float(half_size), extent + WALL_MARGIN)
     return Layout(starts=starts, headings=heading_towards(starts, goals), goals=goals,
                   preferred_speeds=speeds, initial_speeds=speeds.copy(),
-                  half_size=float(half_size), roles=tuple(roles))
+                  half_size=half_size, roles=tuple(roles))

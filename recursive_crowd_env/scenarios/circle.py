@@ -4,15 +4,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import (
-    DEFAULT_SPEEDS,
-    Param,
-    Scenario,
-    agent_count,
-    make_layout,
-    non_negative,
-    speed_range,
-)
+from .base import DEFAULT_SPEEDS, MAX_HALF_SIZE, Number, Param, Scenario, make_layout, speed_range
+
+MIN_ARC = 0.6
+"""Least distance along the circle between two neighbouring starts, m (a gap between discs)."""
+
+MAX_AGENTS = 800
+"""Most walkers: the default radius, 0.3 m per walker, then still fits the largest world."""
+
+
+def _radius(values) -> float:
+    r = values["radius"]
+    return max(4.0, 0.3 * int(values["n_agents"])) if r is None else float(r)
+
+
+def _max_jitter(values) -> float:
+    # Each angle moves by at most this, so two neighbours stay MIN_ARC apart along the circle.
+    n = int(values["n_agents"])
+    return max(0.0, (2 * np.pi / n - MIN_ARC / _radius(values)) / 2)
 
 
 class Circle(Scenario):
@@ -20,12 +29,14 @@ class Circle(Scenario):
 
     name = "circle"
     params = {
-        "n_agents": Param(10, "number of walkers", agent_count(2)),
+        "n_agents": Param(10, "number of walkers", Number(2, MAX_AGENTS, integer=True)),
         "radius": Param(None, "radius of the circle, m (default max(4, 0.3 N))",
-                        lambda r: None if r is None or float(r) > 0.5 else "must be > 0.5 m"),
+                        Number(lambda v: max(0.5, MIN_ARC * int(v["n_agents"]) / (2 * np.pi)),
+                               MAX_HALF_SIZE - 2.0, "m", open_low=True, optional=True)),
         "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range),
-        "angle_jitter": Param(0.02, "random shift of each walker's angle, rad", non_negative),
+                             speed_range()),
+        "angle_jitter": Param(0.02, "random shift of each walker's angle, rad (at most half "
+                              "the spacing less 0.6 m of arc)", Number(0.0, _max_jitter, "rad")),
     }
 
     def n_agents(self) -> int:
@@ -33,10 +44,7 @@ class Circle(Scenario):
 
     def layout(self, rng):
         n = self.n_agents()
-        r = self.values["radius"]
-        r = max(4.0, 0.3 * n) if r is None else float(r)
-        if 2 * np.pi * r / n < 0.6:
-            raise ValueError(f"scenario 'circle': radius {r} m is too small for {n} walkers")
+        r = _radius(self.values)
         angles = np.arange(n) * 2 * np.pi / n + rng.uniform(-1, 1, n) * self.values["angle_jitter"]
         starts = r * np.stack([np.cos(angles), np.sin(angles)], axis=1)
         speeds = rng.uniform(*self.values["speed_range"], size=n)

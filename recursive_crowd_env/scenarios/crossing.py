@@ -2,16 +2,7 @@
 
 from __future__ import annotations
 
-from .base import (
-    DEFAULT_SPEEDS,
-    Param,
-    Scenario,
-    make_layout,
-    non_negative,
-    one_of,
-    positive,
-    speed_range,
-)
+from .base import DEFAULT_SPEEDS, Number, Param, Scenario, make_layout, one_of, speed_range
 
 
 class Crossing(Scenario):
@@ -21,12 +12,15 @@ class Crossing(Scenario):
     params = {
         "side": Param("random", "where walker 1 comes from, seen by walker 0",
                       one_of("left", "right", "random")),
-        "distance": Param(3.5, "distance of each start from the crossing point, m", positive),
-        "goal_overshoot": Param(3.0, "how far past the crossing the goals lie, m", non_negative),
+        "distance": Param(3.5, "distance of each start from the crossing point, m",
+                          Number(0.5, 100.0, "m")),
+        "goal_overshoot": Param(3.0, "how far past the crossing the goals lie, m",
+                                Number(0.0, 50.0, "m")),
         "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range),
+                             speed_range()),
+        # At most half the distance: walker 1 still comes from the side it was given.
         "timing_jitter": Param(0.3, "random shift of walker 1's start along its line, m",
-                               non_negative),
+                               Number(0.0, lambda v: float(v["distance"]) / 2, "m")),
     }
 
     def n_agents(self) -> int:

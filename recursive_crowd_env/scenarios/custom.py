@@ -4,25 +4,50 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..constants import MAX_FORWARD_SPEED
-from .base import Layout, Param, Scenario, heading_towards
+from ..constants import MAX_FORWARD_SPEED, WALKER_RADIUS
+from .base import MAX_HALF_SIZE, Layout, Param, Scenario, heading_towards
+
+DEFAULT_MARGIN = 3.0
+"""How far beyond the farthest start or goal the walls stand by default, m."""
+
+MAX_COORDINATE = MAX_HALF_SIZE - DEFAULT_MARGIN
+"""Largest |x| or |y| of a start or goal, m: the default world then still fits."""
 
 
-def _points(value) -> str | None:
+def _points(value, values) -> str | None:
     arr = np.asarray(value, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1 or not np.all(np.isfinite(arr)):
-        return "must be a finite list of [x, y] points, m"
+    if (arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1 or not np.all(np.isfinite(arr))
+            or np.any(np.abs(arr) > MAX_COORDINATE)):
+        return (f"must be a list of [x, y] points, m, every coordinate in "
+                f"[{-MAX_COORDINATE:.6g}, {MAX_COORDINATE:.6g}]")
     return None
 
 
-def _optional_vector(value) -> str | None:
+def _extent(values) -> float:
+    return float(np.max(np.abs(np.concatenate([np.asarray(values["starts"], dtype=float),
+                                               np.asarray(values["goals"], dtype=float)]))))
+
+
+def _half_size(value, values) -> str | None:
+    # Every start and goal must lie a disc's radius inside the walls.
+    if value is None:
+        return None
+    lo = _extent(values) + WALKER_RADIUS
+    problem = (f"must be in [{lo:.6g}, {MAX_HALF_SIZE:.6g}] m (every start and goal "
+               f"{WALKER_RADIUS} m inside the walls)")
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        return problem
+    return None if lo <= float(value) <= MAX_HALF_SIZE else problem
+
+
+def _optional_vector(value, values) -> str | None:
     if value is None:
         return None
     arr = np.asarray(value, dtype=float)
     return None if arr.ndim == 1 and np.all(np.isfinite(arr)) else "must be a list of numbers"
 
 
-def _speeds(value) -> str | None:
+def _speeds(value, values) -> str | None:
     # Walkers can only be commanded up to MAX_FORWARD_SPEED; one spawned faster would outrun
     # the bounded acceleration and the walls.
     if value is None:
@@ -49,8 +74,7 @@ class Custom(Scenario):
         "speeds": Param([1.0, 1.0], "preferred speeds, m/s", _speeds),
         "headings": Param(None, "initial headings, rad", _optional_vector),
         "initial_speeds": Param(None, "speeds at reset, m/s", _speeds),
-        "half_size": Param(None, "half side of the world, m",
-                           lambda s: None if s is None or float(s) > 0 else "must be > 0"),
+        "half_size": Param(None, "half side of the world, m", _half_size),
     }
 
     def n_agents(self) -> int:
@@ -72,6 +96,6 @@ class Custom(Scenario):
             v["initial_speeds"], dtype=float)
         half = v["half_size"]
         if half is None:
-            half = float(np.max(np.abs(np.concatenate([starts, goals])))) + 3.0
+            half = float(np.max(np.abs(np.concatenate([starts, goals])))) + DEFAULT_MARGIN
         return Layout(starts=starts, headings=headings, goals=goals, preferred_speeds=speeds,
                       initial_speeds=initial, half_size=float(half))

@@ -2,16 +2,7 @@
 
 from __future__ import annotations
 
-from .base import (
-    DEFAULT_SPEEDS,
-    Param,
-    Scenario,
-    make_layout,
-    non_negative,
-    positive,
-    speed_range,
-    symmetric_range,
-)
+from .base import DEFAULT_SPEEDS, Number, Param, Range, Scenario, make_layout, speed_range
 
 
 class HeadOn(Scenario):
@@ -23,15 +14,16 @@ class HeadOn(Scenario):
 
     name = "head_on"
     params = {
-        "distance": Param(7.0, "distance between the two starts, m", positive),
+        "distance": Param(7.0, "distance between the two starts, m", Number(1.0, 200.0, "m")),
         "goal_overshoot": Param(1.5, "how far past the other's start the goal lies, m",
-                                non_negative),
+                                Number(0.0, 20.0, "m")),
         "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range),
+                             speed_range()),
         "lateral_offset_range": Param((-0.1, 0.1), "lateral offset of walker 1's line, m",
-                                      symmetric_range),
+                                      Range(-5.0, 5.0, "m")),
+        # Walker 1 may start closer, but never within a disc's width of walker 0.
         "start_offset_range": Param((0.0, 0.0), "extra distance for walker 1's start, m",
-                                    symmetric_range),
+                                    Range(lambda v: 0.5 - float(v["distance"]), 20.0, "m")),
     }
 
     def n_agents(self) -> int:

@@ -3,7 +3,7 @@ walker coming head-on from afar."""
 
 from __future__ import annotations
 
-from .base import DEFAULT_SPEEDS, Param, Scenario, make_layout, non_negative, positive, speed_range
+from .base import DEFAULT_SPEEDS, Number, Param, Scenario, make_layout, speed_range
 
 
 class PaperCase1(Scenario):
@@ -12,11 +12,16 @@ class PaperCase1(Scenario):
 
     name = "paper_case1"
     params = {
-        "crossing_at": Param(3.0, "x of the point where B crosses A's line, m", positive),
-        "head_on_distance": Param(11.0, "initial distance from A to C, m", positive),
+        # B starts crossing_at times the speed ratio (at most 20) from A's line.
+        "crossing_at": Param(3.0, "x of the point where B crosses A's line, m",
+                             Number(0.5, 10.0, "m")),
+        # C starts beyond the crossing point, never on top of B.
+        "head_on_distance": Param(11.0, "initial distance from A to C, m",
+                                  Number(lambda v: float(v["crossing_at"]) + 0.5, 200.0, "m")),
         "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range),
-        "lateral_jitter": Param(0.1, "random lateral offset of C's line, m", non_negative),
+                             speed_range()),
+        "lateral_jitter": Param(0.1, "random lateral offset of C's line, m",
+                                Number(0.0, 5.0, "m")),
     }
 
     def n_agents(self) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import DEFAULT_SPEEDS, Param, Scenario, make_layout, non_negative, speed_range
+from .base import DEFAULT_SPEEDS, Number, Param, Scenario, make_layout, speed_range
 
 
 class SixAgents(Scenario):
@@ -20,8 +20,9 @@ class SixAgents(Scenario):
     name = "six_agents"
     params = {
         "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range),
-        "jitter": Param(0.15, "random offset of every start and lane, m", non_negative),
+                             speed_range()),
+        # At most 0.5 m: the closest starts (3 m apart) then stay well over a disc apart.
+        "jitter": Param(0.15, "random offset of every start and lane, m", Number(0.0, 0.5, "m")),
     }
 
     def n_agents(self) -> int:
