@@ -496,13 +496,14 @@ CASES = {
 
 # Computed with the implementation ReferenceEnv reproduces, before the fast paths, on the
 # platform of PLATFORM_FINGERPRINT (x86-64 AVX-512, numpy 2.4.6, pymunk 7.4.0); six_agents
-# re-pinned after its lanes moved 3 m apart (the scenario's layout, not the step code).
+# re-pinned after its lanes moved 3 m apart, the random cases after random placed its walkers
+# by per-walker redraws (the scenarios' layouts, not the step code).
 PINNED_DIGESTS = {
     "six_agents": "f2b7e2916866a87307fcef591b8a16d427279168685c3c264ed3cbc3b53ef744",
-    "random12_extended": "a24a3165fc78d75f9413c8587ddf624d28ffe21af1deb09fbbebb4872c5e3cb9",
+    "random12_extended": "9675e453a7dba946ed1ff378e11083fd7bf7db865827ad9aa53edf36d45645a6",
     "circle8_reference": "ea53cb5235bc7dffa2b9055a21b0e2a1e558ca690c34eb9c442bcb44ad10d851",
     "crossing_terminate": "4e0a3644e7f649a73f68b7567f53a9a720c51b92262b0c1bb86ba8d015be6aac",
-    "random150": "2439f742eda62ae7132230ab97d2a0c0bd64fa4bf11569e649b9e5495c79c45b",
+    "random150": "c2d00448a2e05cdbbf58c1876e065b2950709a6e30a342d369df13379015bb1c",
 }
 PLATFORM_FINGERPRINT = "d5025a76b7caedaae82e04e482c656164a2c2dbb1a8d019c38faf3e47752895e"
 

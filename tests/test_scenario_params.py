@@ -87,3 +87,33 @@ def test_extreme_valid_parameters_keep_walkers_and_goals_inside_the_world(name, 
         assert np.all(np.abs(layout.goals) <= inner), (seed, layout.goals, layout.half_size)
         gaps = np.hypot(*(layout.starts[:, None] - layout.starts[None]).transpose(2, 0, 1))
         assert np.all(gaps[np.triu_indices(len(gaps), 1)] >= 0.5), (seed, layout.starts)
+
+
+def _check_random_layout(layout, sep, min_travel, size):
+    n = layout.n_agents
+    assert np.all(np.abs(layout.starts) <= size / 2) and np.all(np.abs(layout.goals) <= size / 2)
+    for points in (layout.starts, layout.goals):
+        gaps = np.hypot(*(points[:, None] - points[None]).transpose(2, 0, 1))
+        assert np.all(gaps[np.triu_indices(n, 1)] >= sep)
+    assert np.all(np.hypot(*(layout.goals - layout.starts).T) >= min_travel)
+
+
+@pytest.mark.parametrize("n", [100, 200])
+def test_random_places_many_walkers_for_every_seed(n):
+    scenario = make_scenario("random", {"n_agents": n})
+    size = 2.5 * math.sqrt(n) + 4.0
+    for seed in range(40):
+        layout = scenario.layout(np.random.default_rng(seed))
+        _check_random_layout(layout, 1.0, 3.0, size)
+
+
+def test_random_at_the_edge_of_its_bounds_never_fails():
+    # The smallest square the walkers may be asked to fit in, goals as far as allowed.
+    from recursive_crowd_env.scenarios.random import _min_size
+    for n, sep in [(1, 0.5), (2, 5.0), (30, 1.0), (150, 0.5)]:
+        size = _min_size({"n_agents": n, "min_separation": sep}) * (1 + 1e-9)
+        kw = {"n_agents": n, "min_separation": sep, "size": size, "min_travel": size / 2}
+        scenario = make_scenario("random", kw)
+        for seed in range(30):
+            _check_random_layout(scenario.layout(np.random.default_rng(seed)), sep, size / 2,
+                                 size)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .base import DEFAULT_SPEEDS, Number, Param, Scenario, make_layout, speed_range
 
@@ -35,6 +36,50 @@ def _size_check(value, values) -> str | None:
     return None if np.isfinite(size) and lo < size <= MAX_SIZE else problem
 
 
+MAX_STALLED_ROUNDS = 50
+"""Rounds of redraws without placing a single walker after which the placement starts over
+(it takes a crowded corner to get there, and a fresh start gets out of it)."""
+
+
+def scatter(rng: np.random.Generator, n: int, size: float, sep: float,
+            avoid: np.ndarray | None = None, min_travel: float = 0.0) -> np.ndarray:
+    """``n`` points uniform in the square of side ``size`` centred on the origin, every two at
+    least ``sep`` apart and, with ``avoid``, point ``i`` at least ``min_travel`` from
+    ``avoid[i]``.
+
+    Every walker draws a candidate at once; a candidate too close to a placed point, to a
+    lower-numbered candidate of the same round or to its own ``avoid`` point is redrawn alone,
+    the others keep theirs. Within the bounds of :class:`RandomCrowd` the rounds place all.
+    """
+    half = size / 2
+    points = np.empty((n, 2))
+    for _ in range(100):
+        placed = np.zeros(n, dtype=bool)
+        stalled = 0
+        while not placed.all() and stalled < MAX_STALLED_ROUNDS:
+            todo = np.flatnonzero(~placed)
+            cand = rng.uniform(-half, half, (todo.size, 2))
+            ok = np.ones(todo.size, dtype=bool)
+            if avoid is not None:
+                ok &= np.hypot(*(cand - avoid[todo]).T) >= min_travel
+            if placed.any():
+                nearest, _ = cKDTree(points[placed]).query(cand, distance_upper_bound=sep)
+                ok &= nearest >= sep
+            pairs = cKDTree(cand).query_pairs(sep, output_type="ndarray")
+            if pairs.size:
+                # Of two candidates too close, the higher-numbered one is redrawn: the other
+                # may then stand (when nothing else rules it out).
+                close = np.hypot(*(cand[pairs[:, 0]] - cand[pairs[:, 1]]).T) < sep
+                ok[pairs[close].max(axis=1)] = False
+            points[todo[ok]] = cand[ok]
+            placed[todo[ok]] = True
+            stalled = 0 if ok.any() else stalled + 1
+        if placed.all():
+            return points
+    raise ValueError(f"scenario 'random': cannot place {n} walkers {sep} m apart in a "
+                     f"{size} m square; make 'size' larger")
+
+
 class RandomCrowd(Scenario):
     """Starts and goals drawn uniformly in a square, at least ``min_separation`` apart."""
 
@@ -54,30 +99,12 @@ class RandomCrowd(Scenario):
     def n_agents(self) -> int:
         return int(self.values["n_agents"])
 
-    def _points(self, rng, n, size, sep):
-        pts: list[np.ndarray] = []
-        for _ in range(200 * n):
-            if len(pts) == n:
-                break
-            p = rng.uniform(-size / 2, size / 2, 2)
-            if all(np.hypot(*(p - q)) >= sep for q in pts):
-                pts.append(p)
-        if len(pts) < n:
-            raise ValueError(f"scenario 'random': cannot place {n} walkers {sep} m apart in a "
-                             f"{size} m square; make 'size' larger")
-        return np.array(pts)
-
     def layout(self, rng):
         n = self.n_agents()
         v = self.values
         size = _size(v)
         sep = float(v["min_separation"])
-        starts = self._points(rng, n, size, sep)
-        for _ in range(100):
-            goals = self._points(rng, n, size, sep)
-            if np.all(np.hypot(*(goals - starts).T) >= v["min_travel"]):
-                break
-        else:
-            raise ValueError("scenario 'random': cannot draw goals far enough from the starts")
+        starts = scatter(rng, n, size, sep)
+        goals = scatter(rng, n, size, sep, avoid=starts, min_travel=float(v["min_travel"]))
         speeds = rng.uniform(*v["speed_range"], size=n)
         return make_layout(starts, goals, speeds, size / 2 + 1.0)
