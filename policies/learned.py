@@ -262,11 +262,36 @@ def _build(arrays: dict[str, np.ndarray], spec: dict[str, Any]) -> MLP:
     for value in [*weights, *biases, mean, var, *vectors.values()]:
         if not np.isfinite(value).all():
             raise ValueError("weights, normalisation and bounds must be finite")
+    _check_action_scaling(vectors)
+    if not (math.isfinite(epsilon) and epsilon >= 0):
+        raise ValueError(f"observation epsilon must be finite and >= 0, got {epsilon!r}")
+    if clip is not None and not (math.isfinite(float(clip)) and float(clip) > 0):
+        raise ValueError(f"observation clip must be finite and > 0 (or absent), got {clip!r}")
     if epsilon < 0 or (var + epsilon <= 0).any():
         raise ValueError("obs_var + epsilon must be > 0")
     return MLP(weights=weights, biases=biases, activation=activation, obs_mean=mean,
                obs_var=var, obs_clip=None if clip is None else float(clip), obs_epsilon=epsilon,
                **vectors)
+
+
+MAX_ACTION_BOUND = 1e6
+"""Largest magnitude of an action or network bound: the rescaling between them stays finite."""
+
+MIN_NETWORK_RANGE = 1e-6
+"""Smallest ``network_high - network_low``: the rescaling divides by it."""
+
+
+def _check_action_scaling(vectors: dict[str, np.ndarray]) -> None:
+    # Bounds near the float limit overflow (high - low) to inf, and a range of a few
+    # subnormals divides to inf: either turns every action into NaN.
+    for key, value in vectors.items():
+        if (np.abs(value) > MAX_ACTION_BOUND).any():
+            raise ValueError(f"action {key} {value.tolist()} must lie in "
+                             f"[{-MAX_ACTION_BOUND:g}, {MAX_ACTION_BOUND:g}]")
+    span = vectors["network_high"] - vectors["network_low"]
+    if (span < MIN_NETWORK_RANGE).any():
+        raise ValueError(f"action network_high - network_low {span.tolist()} must be >= "
+                         f"{MIN_NETWORK_RANGE:g}")
 
 
 def load_learned_policy(path: str | Path) -> LearnedPolicy:

@@ -86,6 +86,20 @@ def _first_index(bad: np.ndarray) -> tuple[int, ...]:
     return tuple(int(i) for i in np.argwhere(bad)[0])
 
 
+MIN_VARIANCE = 1e-12
+MAX_VARIANCE = 1e12
+"""Range of an output variance (state-vector units squared); also of the variance floor."""
+
+MAX_ABS_MEAN = 1e6
+"""Largest magnitude of an output mean (state-vector units: m, rad, m/s)."""
+
+DT_RANGE = (1e-4, 10.0)
+"""Range of the library's sampling step, s."""
+
+_VALID_RANGE = {"variances": f"[{MIN_VARIANCE:g}, {MAX_VARIANCE:g}]",
+                "means": f"[{-MAX_ABS_MEAN:g}, {MAX_ABS_MEAN:g}]"}
+
+
 def _check_arrays(startprob, transmat, means, variances) -> None:
     """Raise ValueError describing the first problem found in the four arrays."""
     arrays = {"startprob": startprob, "transmat": transmat, "means": means,
@@ -122,6 +136,16 @@ def _check_arrays(startprob, transmat, means, variances) -> None:
         raise ValueError(
             f"variances must be > 0; found {variances[idx]!r} at index {idx} "
             f"(primitive {idx[0]})")
+    # Outside these a primitive's likelihood underflows or overflows for every observation:
+    # it silently never scores.
+    for name, a, inside in (
+            ("variances", variances, (variances >= MIN_VARIANCE) & (variances <= MAX_VARIANCE)),
+            ("means", means, np.abs(means) <= MAX_ABS_MEAN)):
+        if not inside.all():
+            idx = _first_index(~inside)
+            raise ValueError(
+                f"{name} must lie in {_VALID_RANGE[name]}; found {a[idx]!r} at index {idx} "
+                f"(primitive {idx[0]})")
     for name, a in (("startprob", startprob), ("transmat", transmat)):
         if (a < 0).any():
             idx = _first_index(a < 0)
@@ -166,6 +190,9 @@ def _check_variance_floor(vf, n_dims: int):
         vf = float(vf)
         if not (math.isfinite(vf) and vf > 0):
             raise ValueError(f"variance_floor must be finite and > 0, got {vf!r}")
+        if not MIN_VARIANCE <= vf <= MAX_VARIANCE:
+            raise ValueError(f"variance_floor must lie in [{MIN_VARIANCE:g}, {MAX_VARIANCE:g}], "
+                             f"got {vf!r}")
         return vf
     try:
         arr = np.asarray(vf, dtype=np.float64)
@@ -176,6 +203,9 @@ def _check_variance_floor(vf, n_dims: int):
             f"variance_floor has shape {arr.shape}, expected a number or ({n_dims},)")
     if not (np.isfinite(arr).all() and (arr > 0).all()):
         raise ValueError("variance_floor entries must be finite and > 0")
+    if not ((arr >= MIN_VARIANCE) & (arr <= MAX_VARIANCE)).all():
+        raise ValueError(f"variance_floor entries must lie in [{MIN_VARIANCE:g}, "
+                         f"{MAX_VARIANCE:g}]")
     return [float(x) for x in arr]
 
 
@@ -210,6 +240,8 @@ def _check_metadata(n: int, n_dims: int, labels, conditions, seeds, frame, dt, v
         raise ValueError(f"dt must be a number of seconds, got {dt!r}")
     if not (math.isfinite(float(dt)) and float(dt) > 0):
         raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+    if not DT_RANGE[0] <= float(dt) <= DT_RANGE[1]:
+        raise ValueError(f"dt must lie in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s, got {dt!r}")
     out["dt"] = float(dt)
     out["variance_floor"] = _check_variance_floor(variance_floor, n_dims)
     if info is None:
