@@ -26,6 +26,7 @@ environment hands it the paper's 26 dims, as the benchmark's environment does.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
