@@ -41,7 +41,7 @@ def blas_threads() -> Any:
     try:
         from threadpoolctl import threadpool_info
     except ImportError:
-        return {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+        return {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
     return [{"api": i.get("internal_api"), "threads": i.get("num_threads")}
             for i in threadpool_info()]
 
