@@ -287,6 +287,26 @@ def export_sb3(model, vec_normalize, path: Path, *, n_neighbours: int, action_re
                       network_high=space.high, training=training, **norm)
 
 
+def save_sb3_run(model, venv, args, curve, training: dict[str, Any], title: str,
+                 check_scenario: str, unit: str, wall: float) -> dict[str, Any]:
+    """Save a finished SB3 run: the model and its normalisation, the numpy actor
+    (``policy.npz``), the training curve, one check episode and ``train.json``."""
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    model.save(out / "model.zip")
+    venv.save(str(out / "vecnormalize.pkl"))
+    npz = export_sb3(model, venv, out / "policy.npz", n_neighbours=args.n_neighbours,
+                     action_repeat=args.action_repeat, training=training)
+    files = curve.write(out, title)
+    check = drive_episode(npz, scenario=check_scenario, max_cycles=training["max_cycles"])
+    summary = {**training, "curve": curve.rows, "check_episode": check}
+    write_json(out / "train.json", summary)
+    print(f"policy: {npz}\ncurve: {files[1]}\ntrained {model.num_timesteps} {unit} in "
+          f"{wall:.0f} s; check episode: {check}")
+    venv.close()
+    return summary
+
+
 def versions() -> dict[str, str]:
     """Python and the installed versions of the training stack (missing packages left out)."""
     found = provenance.versions(("numpy", "torch", "stable_baselines3", "supersuit", "ray",

@@ -57,25 +57,14 @@ def train(args) -> dict:
                 policy_kwargs={"net_arch": [64, 64]}, seed=args.seed, device="cpu", verbose=0)
     curve, wall = common.learn_sb3(model, timesteps, args.time_limit, track_success=False)
 
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model.zip")
-    venv.save(str(out / "vecnormalize.pkl"))
     training = {"script": "benchmarks.train.sb3_shared", "algorithm": "PPO, shared parameters",
                 "library": "stable-baselines3 + supersuit", "scenarios": [scenario],
                 "timesteps": int(model.num_timesteps), "seed": args.seed,
                 "max_cycles": max_cycles, "smoke": bool(args.smoke), "n_copies": n_copies,
                 "wall_s": round(wall, 1), "versions": common.versions()}
-    npz = common.export_sb3(model, venv, out / "policy.npz", n_neighbours=args.n_neighbours,
-                            action_repeat=args.action_repeat, training=training)
-    files = curve.write(out, f"PPO, parameter sharing ({scenario}; seed {args.seed})")
-    check = common.drive_episode(npz, scenario=scenario, max_cycles=max_cycles)
-    summary = {**training, "curve": curve.rows, "check_episode": check}
-    common.write_json(out / "train.json", summary)
-    print(f"policy: {npz}\ncurve: {files[1]}\ntrained {model.num_timesteps} walker-decisions "
-          f"in {wall:.0f} s; check episode: {check}")
-    venv.close()
-    return summary
+    title = f"PPO, parameter sharing ({scenario}; seed {args.seed})"
+    return common.save_sb3_run(model, venv, args, curve, training, title, scenario,
+                               "walker-decisions", wall)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -50,26 +50,14 @@ def train(args) -> dict:
                 policy_kwargs={"net_arch": [64, 64]}, seed=args.seed, device="cpu", verbose=0)
     curve, wall = common.learn_sb3(model, timesteps, args.time_limit, track_success=True)
 
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model.zip")
-    venv.save(str(out / "vecnormalize.pkl"))
     training = {"script": "benchmarks.train.sb3_single", "algorithm": "PPO",
                 "library": "stable-baselines3", "scenarios": names, "crowd": args.crowd,
                 "timesteps": int(model.num_timesteps), "seed": args.seed,
                 "max_cycles": max_cycles, "smoke": bool(args.smoke),
                 "wall_s": round(wall, 1), "versions": common.versions()}
-    npz = common.export_sb3(model, venv, out / "policy.npz", n_neighbours=args.n_neighbours,
-                            action_repeat=args.action_repeat, training=training)
-    files = curve.write(out, f"PPO single robot ({', '.join(names)}; crowd {args.crowd}; "
-                             f"seed {args.seed})")
-    check = common.drive_episode(npz, scenario=names[0], max_cycles=max_cycles)
-    summary = {**training, "curve": curve.rows, "check_episode": check}
-    common.write_json(out / "train.json", summary)
-    print(f"policy: {npz}\ncurve: {files[1]}\ntrained {model.num_timesteps} decisions in "
-          f"{wall:.0f} s; check episode: {check}")
-    venv.close()
-    return summary
+    title = f"PPO single robot ({', '.join(names)}; crowd {args.crowd}; seed {args.seed})"
+    return common.save_sb3_run(model, venv, args, curve, training, title, names[0],
+                               "decisions", wall)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
