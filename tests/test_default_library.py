@@ -55,14 +55,13 @@ def test_metadata_matches_the_generator(library):
 
 
 def test_import_is_light():
-    code = ("import sys, time; import numpy; t = time.perf_counter(); "
-            "import policies.primitives as p; p.load_default_library(); "
-            "print(time.perf_counter() - t); "
-            "print(int(any(m in sys.modules for m in ('hmmlearn', 'sklearn', 'scipy'))))")
+    """Loading the shipped library pulls in none of the heavy scientific stack (the start-up
+    time itself is a target of ``recursive-crowd-bench perf --only startup``)."""
+    code = ("import sys; import policies.primitives as p; p.load_default_library(); "
+            "print(sorted(m for m in ('hmmlearn', 'sklearn', 'scipy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
-    assert float(out[0]) < 0.3
-    assert out[1] == "0"
+                         check=True).stdout.strip()
+    assert out == "[]"
 
 
 @pytest.fixture(scope="module")

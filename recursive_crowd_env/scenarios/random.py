@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .base import DEFAULT_SPEEDS, Number, Param, Scenario, make_layout, speed_range
 
@@ -51,6 +50,10 @@ def scatter(rng: np.random.Generator, n: int, size: float, sep: float,
     lower-numbered candidate of the same round or to its own ``avoid`` point is redrawn alone,
     the others keep theirs. Within the bounds of :class:`RandomCrowd` the rounds place all.
     """
+    # imported here: scipy costs more to import than the whole environment, and only a reset of
+    # this scenario needs it
+    from scipy.spatial import cKDTree
+
     half = size / 2
     points = np.empty((n, 2))
     for _ in range(100):
