@@ -113,6 +113,32 @@ def close_pairs(positions: np.ndarray, index: np.ndarray, radius: float,
     return (a, b, dist) if every else (index[a], index[b], dist)
 
 
+def update_contacts(contacts: np.ndarray, pairs: tuple[np.ndarray, np.ndarray, np.ndarray],
+                    n: int) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """The contacts after a step and the pairs whose contact began on it.
+
+    ``contacts`` holds the keys ``i * n + j`` (ascending) of the pairs in contact before the
+    step, ``pairs`` the ``(i, j, distance)`` of :meth:`CrowdPhysics.pairs` after it. Returns the
+    new keys and the pairs ``(i, j)``, i < j, that came into contact."""
+    i, j, dist = pairs
+    if not i.size:
+        return contacts[:0], []
+    touching = dist < COLLISION_DISTANCE
+    if not contacts.size and not touching.any():  # the usual case: nothing to do
+        return contacts, []
+    keys = i.astype(np.int64) * n + j
+    released = dist > COLLISION_DISTANCE + CONTACT_RELEASE_MARGIN
+    if contacts.size:
+        at = np.minimum(np.searchsorted(contacts, keys), contacts.size - 1)
+        was = contacts[at] == keys
+    else:
+        was = np.zeros(keys.size, dtype=bool)
+    # Pairs beyond pair_radius are past the release distance, so only listed pairs stay.
+    new = touching & ~was
+    return keys[(was | touching) & ~released], list(zip(i[new].tolist(), j[new].tolist(),
+                                                         strict=True))
+
+
 class CrowdPhysics:
     """N walker discs in a walled square world, stepped at ``dt`` with bounded accelerations.
 
@@ -335,24 +361,8 @@ class CrowdPhysics:
         return self._update_contacts()
 
     def _update_contacts(self) -> list[tuple[int, int]]:
-        i, j, dist = self._pairs
-        if not i.size:
-            self._contacts = self._contacts[:0]
-            return []
-        touching = dist < COLLISION_DISTANCE
-        if not self._contacts.size and not touching.any():  # the usual case: nothing to do
-            return []
-        keys = i.astype(np.int64) * len(self.bodies) + j
-        released = dist > COLLISION_DISTANCE + CONTACT_RELEASE_MARGIN
-        if self._contacts.size:
-            at = np.minimum(np.searchsorted(self._contacts, keys), self._contacts.size - 1)
-            was = self._contacts[at] == keys
-        else:
-            was = np.zeros(keys.size, dtype=bool)
-        # Pairs beyond pair_radius are past the release distance, so only listed pairs stay.
-        self._contacts = keys[(was | touching) & ~released]
-        new = touching & ~was
-        return list(zip(i[new].tolist(), j[new].tolist(), strict=True))
+        self._contacts, new = update_contacts(self._contacts, self._pairs, len(self.bodies))
+        return new
 
     def distances(self, index: np.ndarray | None = None) -> np.ndarray:
         """Centre distances (n, n) between the walkers in ``index`` (default: all), m."""
