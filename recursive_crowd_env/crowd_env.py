@@ -18,7 +18,7 @@ from .config import DEFAULTS, check_config
 from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
 from .observations import neighbours_from_distances, neighbours_from_pairs, observation_bounds
-from .perception import nobody_seen, perceive
+from .perception import nobody_seen, pair_radius, perceive
 from .physics import GRID_MIN_AGENTS, CrowdPhysics
 from .rewards import RewardWeights, step_rewards
 from .scenarios import make_scenario
@@ -208,10 +208,7 @@ class CrowdParallelEnv(ParallelEnv):
         return observations, self._infos()
 
     def _pair_radius(self) -> float:
-        # Every pair any rule looks at (sensing, personal space, contacts) is within this; the
-        # small excess keeps float rounding at the boundary from dropping a pair.
-        need = max(self.sensing_radius, C.COLLISION_DISTANCE + float(self.config["personal_space"]))
-        return need * (1.0 + 1e-9) + 1e-6
+        return pair_radius(self.sensing_radius, self.config["personal_space"])
 
     def _trunk_velocity(self) -> np.ndarray:
         """:func:`state_vector.trunk_velocity` of every walker, from the physics' rotation."""

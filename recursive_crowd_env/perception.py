@@ -47,6 +47,14 @@ class Perception:
     target_trunk: np.ndarray
 
 
+def pair_radius(sensing_radius: float, personal_space: float) -> float:
+    """The centre distance (m) within which the physics lists pairs: every pair any rule looks
+    at (sensing, personal space, contacts) is closer."""
+    # The small excess keeps float rounding at the boundary from dropping a pair.
+    need = max(sensing_radius, C.COLLISION_DISTANCE + float(personal_space))
+    return need * (1.0 + 1e-9) + 1e-6
+
+
 def nobody_seen(n: int) -> Perception:
     """The perception of ``n`` walkers none of which sees another, read-only; made once per
     episode, as :func:`perceive` hands it out whenever no pair is in range."""
