@@ -86,6 +86,7 @@ class CrowdVectorEnv:
             raise ValueError("the batched environment does not render; render a parallel_env "
                              "with the same seed instead")
         self.config = cfg
+        self.render_mode = None
         self.num_envs = int(num_envs)
         self.scenario = make_scenario(cfg["scenario"], cfg["scenario_kwargs"])
         self.n_agents = n = self.scenario.n_agents()

@@ -1,0 +1,132 @@
+"""The batched environment: every world is, to the bit, an episode of the parallel one."""
+
+import numpy as np
+import pytest
+
+from recursive_crowd_env import parallel_env
+from recursive_crowd_env.vector import CrowdVectorEnv
+
+
+def _index(agent: str) -> int:
+    return int(agent.rsplit("_", 1)[1])
+
+
+def _actions(rng, shape, lateral=0.2):
+    acts = np.empty((*shape, 3), dtype=np.float32)
+    acts[..., 0] = rng.uniform(0.9, 1.3, size=shape)
+    acts[..., 1:] = rng.uniform(-lateral, lateral, size=(*shape, 2))
+    return acts
+
+
+def _same_info(a, b):
+    assert a.keys() == b.keys()
+    for key in a:
+        if key == "neighbours":
+            assert a[key].keys() == b[key].keys()
+            for name in a[key]:
+                for field in a[key][name]:
+                    assert np.array_equal(np.asarray(a[key][name][field]),
+                                          np.asarray(b[key][name][field]))
+        else:
+            assert np.array_equal(np.asarray(a[key]), np.asarray(b[key])), key
+
+
+CASES = [
+    ({"scenario": "six_agents", "max_cycles": 150}, 320, 0.2),
+    ({"scenario": "circle", "scenario_kwargs": {"n_agents": 8}, "max_cycles": 400,
+      "observation": "extended"}, 420, 0.01),
+    ({"scenario": "random", "scenario_kwargs": {"n_agents": 14}, "max_cycles": 120,
+      "partner_frame": "reference"}, 260, 0.2),
+    ({"scenario": "head_on", "max_cycles": 700, "terminate_on_collision": True}, 720, 0.01),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "steps", "lateral"), CASES)
+def test_every_world_equals_the_parallel_env_with_the_same_seed_and_actions(kwargs, steps,
+                                                                            lateral):
+    n_worlds, seed = 3, 11
+    venv = CrowdVectorEnv(n_worlds, walker_infos=True, **kwargs)
+    envs = [parallel_env(**kwargs) for _ in range(n_worlds)]
+    obs, infos = venv.reset(seed=seed)
+    current = [env.reset(seed=seed + e) for e, env in enumerate(envs)]
+    rng = np.random.default_rng(0)
+    ended = collisions = 0
+    for _ in range(steps):
+        for e, (p_obs, p_infos) in enumerate(current):
+            assert {_index(a) for a in p_obs} == set(np.flatnonzero(infos["live"][e]).tolist())
+            for agent, x in p_obs.items():
+                assert np.array_equal(x, obs[e, _index(agent)])
+            assert infos["walkers"][e].keys() == p_infos.keys()
+        actions = _actions(rng, (n_worlds, venv.n_agents), lateral)
+        obs, rewards, terms, truncs, infos = venv.step(actions)
+        for e, env in enumerate(envs):
+            p_obs, p_rew, p_term, p_trunc, p_infos = env.step(
+                {a: actions[e, _index(a)] for a in env.agents})
+            for agent in p_rew:
+                k = _index(agent)
+                assert (p_rew[agent], p_term[agent], p_trunc[agent]) == (
+                    rewards[e, k], terms[e, k], truncs[e, k])
+                collisions += len(p_infos[agent]["new_collisions"])
+            if env.agents:
+                for agent in p_infos:
+                    _same_info(p_infos[agent], infos["walkers"][e][agent])
+                current[e] = (p_obs, p_infos)
+            else:  # the world was reset in the same step
+                ended += 1
+                assert infos["_final_obs"][e]
+                for agent, x in p_obs.items():
+                    assert np.array_equal(x, infos["final_obs"][e, _index(agent)])
+                current[e] = env.reset()
+    assert ended >= n_worlds  # every world went through an autoreset
+    if kwargs["scenario"] in ("circle", "random"):
+        assert collisions > 0  # contacts were resolved and counted the same way
+
+
+def test_finished_walkers_are_zero_slots_until_their_world_resets():
+    venv = CrowdVectorEnv(2, scenario="head_on", max_cycles=1000)
+    obs, infos = venv.reset(seed=0)
+    assert obs.shape == (2, 2, 26) and obs.dtype == np.float32
+    assert infos["live"].all()
+    actions = np.zeros((2, 2, 3), np.float32)
+    actions[0, 0] = [1.0, 0.0, 0.0]  # walker 0 of world 0 walks, the others stand
+    saw_zero_slot = False
+    for _ in range(1000):
+        obs, rewards, terms, truncs, infos = venv.step(actions)
+        if terms[0, 0]:
+            break
+    else:
+        raise AssertionError("walker 0 never reached its goal")
+    assert infos["goal_reached"][0, 0] and not infos["live"][0, 0] and infos["live"][0, 1]
+    actions[0, 0] = np.nan  # ignored: the slot is empty
+    obs, rewards, terms, truncs, infos = venv.step(actions)
+    saw_zero_slot = not obs[0, 0].any() and rewards[0, 0] == 0.0 and not terms[0, 0]
+    assert saw_zero_slot and not infos["active"][0, 0] and infos["active"][0, 1]
+
+
+def test_reset_seeds_worlds_as_seed_plus_index():
+    a = CrowdVectorEnv(3, scenario="random")
+    b = CrowdVectorEnv(1, scenario="random")
+    obs_a, _ = a.reset(seed=7)
+    obs_b, _ = b.reset(seed=9)
+    assert np.array_equal(obs_a[2], obs_b[0])
+    obs_c, _ = a.reset(seed=[9, None, None])
+    assert np.array_equal(obs_c[0], obs_b[0])
+
+
+def test_bad_calls_raise():
+    venv = CrowdVectorEnv(2, scenario="crossing")
+    with pytest.raises(RuntimeError, match="before reset"):
+        venv.step(np.zeros((2, 2, 3)))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((2, 3)))
+    bad = np.zeros((2, 2, 3))
+    bad[1, 0, 2] = np.inf
+    with pytest.raises(ValueError, match="walker 0 in world 1"):
+        venv.step(bad)
+    with pytest.raises(ValueError, match="render"):
+        CrowdVectorEnv(2, render_mode="rgb_array")
+    with pytest.raises(ValueError, match="num_envs"):
+        CrowdVectorEnv(0)
+    with pytest.raises(ValueError, match="ends_with"):
+        CrowdVectorEnv(2, scenario="crossing", ends_with=2)
