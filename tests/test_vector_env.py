@@ -5,6 +5,7 @@ import pytest
 
 from recursive_crowd_env import parallel_env
 from recursive_crowd_env.vector import CrowdVectorEnv
+from recursive_crowd_env.vector_learner import CrowdLearnerVectorEnv
 
 
 def _index(agent: str) -> int:
@@ -130,3 +131,44 @@ def test_bad_calls_raise():
         CrowdVectorEnv(0)
     with pytest.raises(ValueError, match="ends_with"):
         CrowdVectorEnv(2, scenario="crossing", ends_with=2)
+
+
+class _Forward:
+    def __init__(self):
+        self.infos = []
+
+    def reset(self, seed=None):
+        self.seed = seed
+
+    def act(self, observation, info):
+        assert observation.shape == (26,)
+        self.infos.append(info)
+        return np.array([1.0, 0.0, 0.0], np.float32)
+
+
+def test_learner_vector_env_drives_the_crowd_and_resets_at_the_robots_end():
+    crowd = []
+
+    def factory():
+        crowd.append(_Forward())
+        return crowd[-1]
+
+    env = CrowdLearnerVectorEnv(3, crowd_policies=factory, scenario="six_agents",
+                                observation="extended", max_cycles=40)
+    assert len(crowd) == 3 * 5
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (3, *env.single_observation_space.shape)
+    assert env.observation_space.shape == obs.shape
+    seen_reset = False
+    for _ in range(45):
+        obs, rewards, terms, truncs, infos = env.step(env.action_space.sample())
+        assert rewards.shape == (3,) and terms.dtype == bool
+        if infos:
+            seen_reset = True
+            assert infos["_final_obs"].all() and truncs.all()  # max_cycles in every world
+            assert infos["final_obs"][0].shape == obs.shape[1:]
+    assert seen_reset
+    info = crowd[0].infos[-1]
+    assert {"position", "goal", "neighbours", "target"} <= set(info)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros((2, 3)))

@@ -1,0 +1,66 @@
+"""The batched environment's Stable-Baselines3 adapter: one entry per walker slot."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import PPO  # noqa: E402
+
+from recursive_crowd_env.vector_sb3 import CrowdSB3VecEnv  # noqa: E402
+
+
+def test_sb3_vec_env_behaves_as_a_vec_env():
+    """What a VecEnv checker looks at: spaces, dtypes and shapes, dones with their terminal
+    observations, seeded resets."""
+    venv = CrowdSB3VecEnv(3, scenario="head_on", observation="extended", max_cycles=80)
+    assert venv.num_envs == 6
+    venv.seed(4)
+    obs = venv.reset()
+    assert obs.shape == (6, *venv.observation_space.shape) and obs.dtype == np.float32
+    assert len(venv.reset_infos) == 6
+    assert all(venv.observation_space.contains(o) for o in obs)
+    venv.seed(4)
+    assert np.array_equal(venv.reset(), obs)
+    forward = np.tile(np.array([1.2, 0.0, 0.0], np.float32), (6, 1))
+    episodes = 0
+    for _ in range(170):
+        obs, rewards, dones, infos = venv.step(forward)
+        assert obs.shape == (6, obs.shape[1]) and rewards.shape == (6,) and dones.dtype == bool
+        assert len(infos) == 6
+        for k in np.flatnonzero(dones):
+            terminal = infos[k]["terminal_observation"]
+            assert terminal.shape == obs.shape[1:]
+            assert venv.observation_space.contains(terminal)
+            assert isinstance(infos[k]["TimeLimit.truncated"], bool)
+            if "episode" in infos[k]:
+                episodes += 1
+                assert infos[k]["episode"]["l"] >= 1
+    assert episodes >= 6  # every slot finished at least one episode (80 steps each)
+    assert venv.get_attr("n_agents") == [2] * 6 and venv.env_is_wrapped(object) == [False] * 6
+    venv.close()
+
+
+def test_a_finished_walker_waits_in_a_zero_slot_and_is_done_again_at_the_reset():
+    venv = CrowdSB3VecEnv(1, scenario="head_on", max_cycles=2000)
+    venv.reset()
+    actions = np.zeros((2, 3), np.float32)
+    actions[0] = [1.0, 0.0, 0.0]  # walker 0 walks to its goal, walker 1 stands
+    for _ in range(2000):
+        obs, rewards, dones, infos = venv.step(actions)
+        if dones[0]:
+            break
+    assert dones[0] and not dones[1] and infos[0]["is_success"]
+    assert not obs[0].any() and infos[0]["terminal_observation"].any()
+    obs, rewards, dones, infos = venv.step(actions)
+    assert not dones[0] and rewards[0] == 0.0 and not obs[0].any()
+    assert infos[0] == {"alive": False}
+
+
+def test_ppo_learns_on_the_sb3_adapter():
+    venv = CrowdSB3VecEnv(2, scenario="crossing", observation="extended", max_cycles=100)
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, device="cpu",
+                seed=0, verbose=0)
+    model.learn(total_timesteps=256)
+    assert model.num_timesteps >= 256
