@@ -172,3 +172,11 @@ def test_learner_vector_env_drives_the_crowd_and_resets_at_the_robots_end():
     assert {"position", "goal", "neighbours", "target"} <= set(info)
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros((2, 3)))
+
+
+def test_vector_perf_section_smoke():
+    from benchmarks.perf import vector as perf_vector
+
+    result = perf_vector.run_vector(worlds=2, repeats=1, min_time=0.01)
+    assert result["walker_steps_per_s"]["batched"] > 0
+    assert "| batched |" in perf_vector.format_report(result)

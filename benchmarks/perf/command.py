@@ -3,7 +3,8 @@
 Every figure is a median; ``--quick`` runs a reduced version of each section, for CI smoke
 tests. The sections: ``kernel``, ``startup``, ``decision``, ``episodes``, ``env`` (steps/s
 against MPE ``simple_spread`` and the growth of the step cost with the number of walkers),
-``library`` and ``scaling``.
+``vector`` (walker-steps/s of the batched environment against SuperSuit and MPE2), ``library``
+and ``scaling``.
 
 Usage::
 
@@ -27,7 +28,7 @@ from .. import provenance
 from ..provenance import load_average
 from .report import format_report, plot, targets
 
-SECTIONS = ("kernel", "startup", "decision", "episodes", "env", "library", "scaling")
+SECTIONS = ("kernel", "startup", "decision", "episodes", "env", "vector", "library", "scaling")
 MACHINE_PACKAGES = ("numpy", "numba", "hmmlearn", "pymunk", "pettingzoo", "mpe2")
 
 
@@ -47,9 +48,11 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
     from .library import bench_library
     from .scaling import bench_scaling
     from .startup import bench_startup
+    from .vector import bench_vector
 
     return {"kernel": bench_kernel, "startup": bench_startup, "decision": bench_decision,
-            "episodes": bench_episodes, "env": bench_env, "library": bench_library,
+            "episodes": bench_episodes, "env": bench_env, "vector": bench_vector,
+            "library": bench_library,
             "scaling": bench_scaling}
 
 

@@ -17,6 +17,8 @@ TARGETS = {
     "episode_circle_20": ">= 2x faster than real time",
     "env_vs_mpe": ">= 2x MPE simple_spread steps/s at 3, 6 and 20 agents",
     "env_cost_100_over_6": "<= 25x",
+    "vector_vs_supersuit": ">= 10x SuperSuit's vectorised parallel env, 64 worlds x 6 walkers",
+    "vector_vs_mpe": ">= 5x MPE2 simple_spread at equal walker count",
     "library_build": "<= 60 s",
 }
 
@@ -127,6 +129,18 @@ def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
         out.append(_target("env_cost_100_over_6", v["cost_100_over_6"], "x",
                            "step cost at 6 walkers", None, v["cost_100_over_6"],
                            v["cost_100_over_6"] <= 25))
+    b = res.get("vector")
+    if b:
+        rates = b["walker_steps_per_s"]
+        for name, key, need, base in (("vector_vs_supersuit", "ratio_vs_supersuit", 10,
+                                       "supersuit"),
+                                      ("vector_vs_mpe", "ratio_vs_mpe", 5, b["mpe_baseline"])):
+            ratio = b[key]
+            out.append(_target(name, rates["batched"], "walker-steps/s", base,
+                               rates.get(base) if base else None, ratio,
+                               None if ratio is None else ratio >= need,
+                               f"{b['settings']['worlds']} worlds x "
+                               f"{b['settings']['walkers']} walkers"))
     lib = res.get("library")
     if lib:
         out.append(_target("library_build", lib["wall_s"], "s", "60 s budget", 60.0,
