@@ -77,6 +77,31 @@ def neighbours_from_pairs(physics, idx: np.ndarray, k: int, src: np.ndarray, dst
     neigh[row[:, None], cols] = np.concatenate([rel, vel, np.ones((src.size, 1))], axis=1)
 
 
+def neighbours_in_worlds(physics, idx: np.ndarray, k: int, n_agents: int,
+                         sensing_radius: float, neigh: np.ndarray) -> None:
+    """:func:`neighbours_from_distances` for a batch of worlds of ``n_agents`` rows each
+    (:class:`~recursive_crowd_env.batch_physics.BatchPhysics`): every world's distance rows,
+    sorted as one world's are, so that distance ties fall the same way."""
+    ph, n = physics, n_agents
+    p = ph.positions.reshape(-1, n, 2)
+    diff = p[:, :, None, :] - p[:, None, :, :]
+    dist = np.sqrt(np.einsum("eijk,eijk->eij", diff, diff))
+    dist[:, np.arange(n), np.arange(n)] = np.inf
+    dist = np.where(ph.alive.reshape(-1, 1, n), dist, np.inf).reshape(-1, n)[idx]
+    order = np.argsort(dist, axis=1)[:, :k]
+    base = idx - idx % n
+    own, heading = ph.positions.take(idx, axis=0), ph.headings[idx]
+    rows = np.arange(len(idx))
+    for slot in range(min(k, order.shape[1])):
+        j = order[:, slot]
+        present = dist[rows, j] < sensing_radius
+        other = base + j
+        rel = rotate_to_frame(ph.positions.take(other, axis=0) - own, heading)
+        vel = rotate_to_frame(ph.velocities.take(other, axis=0), heading)
+        block = np.concatenate([rel, vel, np.ones((len(idx), 1))], axis=1)
+        neigh[:, 5 * slot:5 * slot + 5] = np.where(present[:, None], block, 0.0)
+
+
 def extended_observation(paper: np.ndarray, info: Mapping[str, Any],
                          n_neighbours: int) -> np.ndarray:
     """The ``observation="extended"`` vector rebuilt from the paper's 26 dims and the walker's

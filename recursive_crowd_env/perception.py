@@ -124,3 +124,17 @@ def perceive(physics, sensing_radius: float, target_horizon: float,
         neck = np.where(has, np.arctan2(target[:, 1], target[:, 0]), nobody.neck)
         target_trunk = np.where(has[:, None], target, nobody.target_trunk)
     return Perception(src, dst, dist, seen, targets, target_times, has, neck, target_trunk)
+
+
+def world_perception(perception: Perception, rows: slice) -> Perception:
+    """The part of a batch's perception (:class:`~recursive_crowd_env.batch_physics.
+    BatchPhysics` rows, pairs only within a world) that concerns the world of ``rows``,
+    indexed from 0 as that world alone would be."""
+    base = rows.start
+    lo, hi = np.searchsorted(perception.src, [base, rows.stop])
+    targets = perception.targets[rows]
+    return Perception(perception.src[lo:hi] - base, perception.dst[lo:hi] - base,
+                      perception.dist[lo:hi], perception.seen[lo:hi],
+                      np.where(targets >= 0, targets - base, -1), perception.target_times[rows],
+                      perception.has_target[rows], perception.neck[rows],
+                      perception.target_trunk[rows])

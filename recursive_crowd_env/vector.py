@@ -27,8 +27,8 @@ from .config import check_config
 from .crowd_env import agent_names
 from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
-from .observations import neighbours_from_pairs, observation_bounds
-from .perception import Perception, nobody_seen, pair_radius, perceive
+from .observations import neighbours_from_pairs, neighbours_in_worlds, observation_bounds
+from .perception import nobody_seen, pair_radius, perceive, world_perception
 from .physics import GRID_MIN_AGENTS
 from .rewards import RewardWeights, step_rewards
 from .scenarios import make_scenario
@@ -225,35 +225,13 @@ class CrowdVectorEnv:
         k = int(self.config["n_neighbours"])
         neigh = np.zeros((len(idx), 5 * k))
         if k and self._dense_neighbours:
-            self._neighbours_dense(idx, k, neigh)
+            neighbours_in_worlds(ph, idx, k, self.n_agents, self.sensing_radius, neigh)
         elif k:
             seen = self._perception
             inside = np.isin(seen.src, idx)
             neighbours_from_pairs(ph, idx, k, seen.src[inside], seen.dst[inside],
                                   seen.dist[inside], neigh)
         return [goal, neigh]
-
-    def _neighbours_dense(self, idx: np.ndarray, k: int, neigh: np.ndarray) -> None:
-        """:func:`observations.neighbours_from_distances` of every world at once: the same
-        distance rows, sorted the same way."""
-        ph, n = self._physics, self.n_agents
-        p = ph.positions.reshape(-1, n, 2)
-        diff = p[:, :, None, :] - p[:, None, :, :]
-        dist = np.sqrt(np.einsum("eijk,eijk->eij", diff, diff))
-        dist[:, np.arange(n), np.arange(n)] = np.inf
-        dist = np.where(ph.alive.reshape(-1, 1, n), dist, np.inf).reshape(-1, n)[idx]
-        order = np.argsort(dist, axis=1)[:, :k]
-        base = idx - idx % n
-        own, heading = ph.positions.take(idx, axis=0), ph.headings[idx]
-        rows = np.arange(len(idx))
-        for slot in range(min(k, order.shape[1])):
-            j = order[:, slot]
-            present = dist[rows, j] < self.sensing_radius
-            other = base + j
-            rel = rotate_to_frame(ph.positions.take(other, axis=0) - own, heading)
-            vel = rotate_to_frame(ph.velocities.take(other, axis=0), heading)
-            block = np.concatenate([rel, vel, np.ones((len(idx), 1))], axis=1)
-            neigh[:, 5 * slot:5 * slot + 5] = np.where(present[:, None], block, 0.0)
 
     # -- stepping ----------------------------------------------------------------------------
     def _commands(self, actions) -> np.ndarray:
@@ -386,13 +364,7 @@ class CrowdVectorEnv:
         ph, n = self._physics, self.n_agents
         rows = ph.world_rows(e)
         base = rows.start
-        seen = self._perception
-        lo, hi = np.searchsorted(seen.src, [base, base + n])
-        targets = seen.targets[rows]
-        local = Perception(seen.src[lo:hi] - base, seen.dst[lo:hi] - base, seen.dist[lo:hi],
-                           seen.seen[lo:hi], np.where(targets >= 0, targets - base, -1),
-                           seen.target_times[rows], seen.has_target[rows], seen.neck[rows],
-                           seen.target_trunk[rows])
+        local = world_perception(self._perception, rows)
         view = _WorldView(ph, rows)
         names = self.possible_agents
         new: dict[int, list[int]] = {}
