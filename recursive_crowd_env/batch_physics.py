@@ -17,7 +17,7 @@ from .kinematics import command_to_velocity
 from .physics import _MIN_PAIR_RADIUS, CrowdPhysics, _batch, _pair_distances, update_contacts
 from .state_vector import heading_rotation
 
-__all__ = ["BatchPhysics"]
+__all__ = ["BatchPhysics", "WorldView"]
 
 
 class BatchPhysics:
@@ -97,6 +97,10 @@ class BatchPhysics:
     def world_rows(self, world: int) -> slice:
         """The rows of ``world``'s slots."""
         return slice(world * self.n_agents, (world + 1) * self.n_agents)
+
+    def world_view(self, world: int) -> WorldView:
+        """``world``'s rows, read as a :class:`CrowdPhysics` of that world alone is read."""
+        return WorldView(self, self.world_rows(world))
 
     # -- episodes ----------------------------------------------------------------------------
     def reset_world(self, world: int, positions, headings, velocities, half_size: float) -> None:
@@ -257,3 +261,16 @@ class BatchPhysics:
         self.velocities[live] = [tuple(b.velocity) for b in bodies]
         self.headings[live] = [b.angle for b in bodies]
         self.yaw_rates[live] = [b.angular_velocity for b in bodies]
+
+
+class WorldView:
+    """One world's rows of a :class:`BatchPhysics` (views, not copies): its ``positions``,
+    ``velocities``, ``headings``, ``yaw_rates``, ``alive`` and ``live``, indexed from 0."""
+
+    def __init__(self, physics: BatchPhysics, rows: slice):
+        self.positions = physics.positions[rows]
+        self.velocities = physics.velocities[rows]
+        self.headings = physics.headings[rows]
+        self.yaw_rates = physics.yaw_rates[rows]
+        self.alive = physics.alive[rows]
+        self.live = np.flatnonzero(self.alive)

@@ -56,6 +56,11 @@ class CrowdVectorEnv:
     observation is real and whose action the next step applies, ``infos["active"]`` which ones
     took the step just returned.
 
+    With ``action_repeat=r`` a step holds the actions for ``r`` physics steps of 0.01 s and
+    sums the rewards, as a held action over a parallel environment does: a walker that leaves
+    within them reports its last observation and flags, and a world whose last walker left
+    waits empty for the rest of them.
+
     ## Autoreset
     A world whose episode ended on a step (no walker left; with ``ends_with=k``, as soon as
     walker ``k`` has left) is reset in the same step, as Gymnasium's ``AutoresetMode.SAME_STEP``
@@ -70,14 +75,14 @@ class CrowdVectorEnv:
     project's hand-written policies read), at a cost comparable to stepping.
 
     ## Arguments
-    ``num_envs``, ``ends_with``, ``walker_infos``, and every keyword argument of the parallel
-    environment except ``render_mode`` (the batch does not render).
+    ``num_envs``, ``action_repeat``, ``ends_with``, ``walker_infos``, and every keyword
+    argument of the parallel environment except ``render_mode`` (the batch does not render).
     """
 
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int = 1, *, ends_with: int | None = None,
-                 walker_infos: bool = False, **kwargs: Any):
+    def __init__(self, num_envs: int = 1, *, action_repeat: int = 1,
+                 ends_with: int | None = None, walker_infos: bool = False, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
                 or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} must be a positive integer")
@@ -95,6 +100,10 @@ class CrowdVectorEnv:
             raise ValueError(f"ends_with={ends_with!r} is not a walker index 0..{n - 1}")
         self.ends_with = None if ends_with is None else int(ends_with)
         self.walker_infos = bool(walker_infos)
+        if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)) \
+                or action_repeat < 1:
+            raise ValueError(f"action_repeat={action_repeat!r} must be a positive integer")
+        self.action_repeat = int(action_repeat)
         self.possible_agents = agent_names(n)
         self.dt = C.DT
         self.goal_radius = float(cfg["goal_radius"])
@@ -253,22 +262,45 @@ class CrowdVectorEnv:
         return arr
 
     def step(self, actions):
-        """One step of every world; see the class docstring for what comes back."""
+        """One step of every world (``action_repeat`` physics steps, the actions held); see
+        the class docstring for what comes back."""
         if not self._started:
             raise RuntimeError("step() called before reset()")
         commands = self._commands(actions)
         ph, n = self._physics, self.n_agents
         total = self.num_envs * n
-        live = ph.live
+        rewards, new_hits = np.zeros(total), np.zeros(total, dtype=int)
+        terminations, truncations, active = (np.zeros(total, dtype=bool) for _ in range(3))
+        obs = np.zeros((total, self.single_observation_space.shape[0]), dtype=np.float32)
+        if self.walker_infos:
+            self._walker_infos = [{} for _ in range(self.num_envs)]
+        for _ in range(self.action_repeat):
+            live = ph.live
+            if not live.size:
+                break
+            active[live] = True
+            self._physics_step(commands, live, rewards, terminations, truncations, obs,
+                               new_hits)
+        infos = self._autoreset(obs, new_hits, active)
+        shape = (self.num_envs, n)
+        return (obs.reshape(*shape, -1), rewards.reshape(shape), terminations.reshape(shape),
+                truncations.reshape(shape), infos)
+
+    def _physics_step(self, commands, live, rewards, terminations, truncations, obs,
+                      new_hits) -> None:
+        """One physics step of every world, its rewards and hits added into the step's
+        arrays, its flags and the observations of the walkers ``live`` in it written there
+        (as ``ActionRepeat`` over a parallel environment keeps a walker's last ones)."""
+        ph, total = self._physics, self.num_envs * self.n_agents
         prev_lateral = self._trunk[:, 1]
         prev_dist = self._dist_goal
         contacts = ph.step(commands)
         self._steps += 1
         self._contacts = contacts
-        new_hits = np.zeros(total, dtype=int)
         if contacts:
-            new_hits = np.bincount(np.array(contacts).ravel(), minlength=total)
-            self._collisions += new_hits
+            hits_now = np.bincount(np.array(contacts).ravel(), minlength=total)
+            self._collisions += hits_now
+            new_hits += hits_now
         self._trunk = self._trunk_velocity()
         to_goal = self._goals - ph.positions
         dist_goal = np.hypot(to_goal[:, 0], to_goal[:, 1])
@@ -286,25 +318,16 @@ class CrowdVectorEnv:
                                     reached, sel, self.dt)
         done = reached | (hits > 0) if self.config["terminate_on_collision"] \
             and hits is not None else reached
-        truncated_live = (self._steps >= self.max_cycles)[self._world[live]] & ~done
-        rewards = np.zeros(total)
-        rewards[live] = reward
-        terminations = np.zeros(total, dtype=bool)
+        truncated = (self._steps >= self.max_cycles)[self._world[live]] & ~done
+        rewards[live] += reward
         terminations[live] = done
-        truncations = np.zeros(total, dtype=bool)
-        truncations[live] = truncated_live
-        obs = np.zeros((total, self.single_observation_space.shape[0]), dtype=np.float32)
+        truncations[live] = truncated
         obs[live] = self._observations(live)
         self._goal_reached[live[reached]] = True
         if self.walker_infos:
-            self._walker_infos = [self._world_infos(e) for e in range(self.num_envs)]
-        ph.remove(live[done | truncated_live])
-        active = np.zeros(total, dtype=bool)
-        active[live] = True
-        infos = self._autoreset(obs, new_hits, active)
-        shape = (self.num_envs, n)
-        return (obs.reshape(*shape, -1), rewards.reshape(shape), terminations.reshape(shape),
-                truncations.reshape(shape), infos)
+            for e in np.unique(self._world[live]).tolist():
+                self._walker_infos[e].update(self._world_infos(e))
+        ph.remove(live[done | truncated])
 
     def _autoreset(self, obs: np.ndarray, new_hits: np.ndarray,
                    active: np.ndarray) -> dict[str, Any]:
@@ -365,7 +388,7 @@ class CrowdVectorEnv:
         rows = ph.world_rows(e)
         base = rows.start
         local = world_perception(self._perception, rows)
-        view = _WorldView(ph, rows)
+        view = ph.world_view(e)
         names = self.possible_agents
         new: dict[int, list[int]] = {}
         for i, j in self._contacts:
@@ -380,21 +403,5 @@ class CrowdVectorEnv:
             collisions=self._collisions[rows], new_collisions=new, perception=local,
             step=int(self._steps[e]), time=int(self._steps[e]) * self.dt)
 
-    def world_env_kwargs(self) -> dict[str, Any]:
-        """The keyword arguments of the parallel environment each world is an episode of."""
-        return {k: v for k, v in self.config.items() if k != "render_mode"}
-
     def close(self) -> None:
         """Nothing to release; for the vector-environment interface."""
-
-
-class _WorldView:
-    """One world's rows of a :class:`BatchPhysics`, as :func:`walker_infos` reads a physics."""
-
-    def __init__(self, physics: BatchPhysics, rows: slice):
-        self.positions = physics.positions[rows]
-        self.velocities = physics.velocities[rows]
-        self.headings = physics.headings[rows]
-        self.yaw_rates = physics.yaw_rates[rows]
-        self.alive = physics.alive[rows]
-        self.live = np.flatnonzero(self.alive)

@@ -83,6 +83,52 @@ def test_every_world_equals_the_parallel_env_with_the_same_seed_and_actions(kwar
         assert collisions > 0  # contacts were resolved and counted the same way
 
 
+def _held(env, actions, repeat):
+    """A held action over the parallel env, as the multi-agent training scripts hold it."""
+    observations, terminations, truncations, infos = {}, {}, {}, {}
+    rewards = dict.fromkeys(env.agents, 0.0)
+    for _ in range(repeat):
+        obs, rew, term, trunc, info = env.step({a: actions[a] for a in env.agents})
+        for part, new in ((observations, obs), (terminations, term), (truncations, trunc),
+                          (infos, info)):
+            part.update(new)
+        for a, r in rew.items():
+            rewards[a] += r
+        if not env.agents:
+            break
+    return observations, rewards, terminations, truncations, infos
+
+
+def test_action_repeat_equals_held_actions_over_the_parallel_env():
+    kwargs = {"scenario": "random", "scenario_kwargs": {"n_agents": 6}, "max_cycles": 95}
+    venv = CrowdVectorEnv(2, action_repeat=10, walker_infos=True, **kwargs)
+    envs = [parallel_env(**kwargs) for _ in range(2)]
+    obs, infos = venv.reset(seed=3)
+    for e, env in enumerate(envs):
+        env.reset(seed=3 + e)
+    rng = np.random.default_rng(1)
+    for step in range(25):
+        actions = _actions(rng, (2, 6))
+        obs, rewards, terms, truncs, infos = venv.step(actions)
+        for e, env in enumerate(envs):
+            p_obs, p_rew, p_term, p_trunc, p_infos = _held(
+                env, {a: actions[e, _index(a)] for a in env.possible_agents}, 10)
+            for agent in p_rew:
+                k = _index(agent)
+                assert (p_rew[agent], p_term[agent], p_trunc[agent]) == (
+                    rewards[e, k], terms[e, k], truncs[e, k])
+            if env.agents:
+                for agent, x in p_obs.items():
+                    assert np.array_equal(x, obs[e, _index(agent)])
+                for agent in p_infos:
+                    _same_info(p_infos[agent], infos["walkers"][e][agent])
+            else:
+                assert infos["_final_obs"][e] and step % 10 == 9  # 95 steps: every 10th action
+                for agent, x in p_obs.items():
+                    assert np.array_equal(x, infos["final_obs"][e, _index(agent)])
+                env.reset()
+
+
 def test_finished_walkers_are_zero_slots_until_their_world_resets():
     venv = CrowdVectorEnv(2, scenario="head_on", max_cycles=1000)
     obs, infos = venv.reset(seed=0)
@@ -131,6 +177,8 @@ def test_bad_calls_raise():
         CrowdVectorEnv(0)
     with pytest.raises(ValueError, match="ends_with"):
         CrowdVectorEnv(2, scenario="crossing", ends_with=2)
+    with pytest.raises(ValueError, match="action_repeat"):
+        CrowdVectorEnv(2, action_repeat=0)
 
 
 class _Forward:
