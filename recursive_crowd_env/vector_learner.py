@@ -55,6 +55,12 @@ class CrowdLearnerVectorEnv(gymnasium.vector.VectorEnv):
 
     def __init__(self, num_envs: int, crowd_policies: CrowdPolicies, robot: str | int = 0,
                  observation: str = "paper", **env_kwargs: Any):
+        if env_kwargs.get("action_repeat", 1) != 1:
+            # SingleRobotEnv holds only the robot's action while the crowd decides every
+            # physics step, and stops the repeat where the robot's episode ends: a batch can
+            # do neither for one world without the others.
+            raise ValueError("CrowdLearnerVectorEnv takes no action_repeat: the crowd decides "
+                             "at every physics step")
         probe = CrowdVectorEnv(1, observation=observation, **env_kwargs)
         self.robot = _robot_name(robot, probe.possible_agents)
         self._robot = probe.possible_agents.index(self.robot)
@@ -127,4 +133,6 @@ class CrowdLearnerVectorEnv(gymnasium.vector.VectorEnv):
                 truncated[:, r].copy(), out)
 
     def close(self, **kwargs: Any) -> None:
-        self.batch.close()
+        batch = getattr(self, "batch", None)  # absent when __init__ raised
+        if batch is not None:
+            batch.close()

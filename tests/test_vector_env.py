@@ -220,6 +220,8 @@ def test_learner_vector_env_drives_the_crowd_and_resets_at_the_robots_end():
     assert {"position", "goal", "neighbours", "target"} <= set(info)
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="action_repeat"):
+        CrowdLearnerVectorEnv(2, crowd_policies=factory, scenario="crossing", action_repeat=10)
 
 
 def test_vector_perf_section_smoke():
