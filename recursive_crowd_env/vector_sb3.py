@@ -12,8 +12,9 @@ this module.
 Entry ``e * n_agents + k`` is walker ``k`` of world ``e``. A walker's episode ends (``done``,
 with ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` on truncation and
 ``info["episode"]`` its return and length) when it reaches its goal or truncates; its slot then
-waits, with zero observations and rewards and its actions ignored, until its world has no
-walker left, and reports ``done`` once more at the reset (a terminal zero observation, no
+waits, with a constant observation (:attr:`CrowdSB3VecEnv.blank`, zeros moved into the
+observation bounds), zero rewards and its actions ignored, until its world has no walker left,
+and reports ``done`` once more at the reset (``blank`` as its terminal observation, no
 ``"episode"``), so that no value is bootstrapped across the wait. ``info["alive"]`` is False
 for such waiting steps; do not wrap in ``VecMonitor``, which would count the waits as
 episodes.
@@ -50,6 +51,9 @@ class CrowdSB3VecEnv(VecEnv):
         self.n_agents = self.batch.n_agents
         super().__init__(num_worlds * self.n_agents, self.batch.single_observation_space,
                          self.batch.single_action_space)
+        space = self.observation_space
+        self.blank = np.clip(np.zeros(space.shape, np.float32), space.low, space.high)
+        """The observation of a slot waiting for its world to reset."""
         self._actions: np.ndarray | None = None
         self._live = np.zeros(self.num_envs, dtype=bool)
         self._returns = np.zeros(self.num_envs)
@@ -96,7 +100,10 @@ class CrowdSB3VecEnv(VecEnv):
                 goal = np.where(ended, info["final_info"]["goal_reached"].ravel(), goal)
             for k in np.flatnonzero(dones).tolist():
                 entry = infos[k]
-                entry["terminal_observation"] = final_obs[k] if ended[k] else obs[k].copy()
+                if not finished[k]:
+                    entry["terminal_observation"] = self.blank.copy()
+                else:
+                    entry["terminal_observation"] = final_obs[k] if ended[k] else obs[k].copy()
                 entry["TimeLimit.truncated"] = bool(truncated[k])
                 if finished[k]:
                     entry["is_success"] = bool(goal[k])
@@ -105,10 +112,10 @@ class CrowdSB3VecEnv(VecEnv):
                                         "t": round(time.time() - self._t0, 6)}
                 self._returns[k] = 0.0
                 self._lengths[k] = 0
-            # A walker that left a world still running waits in a zero slot: SB3 reads the
-            # observation after a done as the next episode's first.
-            obs[finished & ~ended] = 0.0
         self._live = info["live"].ravel()
+        # A walker that left a world still running waits in a blank slot (SB3 reads the
+        # observation after a done as the next episode's first).
+        obs[~self._live] = self.blank
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

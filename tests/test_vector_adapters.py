@@ -42,8 +42,8 @@ def test_sb3_vec_env_behaves_as_a_vec_env():
     venv.close()
 
 
-def test_a_finished_walker_waits_in_a_zero_slot_and_is_done_again_at_the_reset():
-    venv = CrowdSB3VecEnv(1, scenario="head_on", max_cycles=2000)
+def test_a_finished_walker_waits_in_a_blank_slot():
+    venv = CrowdSB3VecEnv(1, scenario="head_on", max_cycles=1500)
     venv.reset()
     actions = np.zeros((2, 3), np.float32)
     actions[0] = [1.0, 0.0, 0.0]  # walker 0 walks to its goal, walker 1 stands
@@ -52,10 +52,17 @@ def test_a_finished_walker_waits_in_a_zero_slot_and_is_done_again_at_the_reset()
         if dones[0]:
             break
     assert dones[0] and not dones[1] and infos[0]["is_success"]
-    assert not obs[0].any() and infos[0]["terminal_observation"].any()
+    assert np.array_equal(obs[0], venv.blank) and venv.observation_space.contains(venv.blank)
+    assert not np.array_equal(infos[0]["terminal_observation"], venv.blank)
     obs, rewards, dones, infos = venv.step(actions)
-    assert not dones[0] and rewards[0] == 0.0 and not obs[0].any()
+    assert not dones[0] and rewards[0] == 0.0 and np.array_equal(obs[0], venv.blank)
     assert infos[0] == {"alive": False}
+    while not dones[0]:  # until walker 1 truncates and the world resets
+        obs, rewards, dones, infos = venv.step(actions)
+    assert dones[1] and infos[1]["TimeLimit.truncated"] and "episode" in infos[1]
+    assert np.array_equal(infos[0]["terminal_observation"], venv.blank)
+    assert "episode" not in infos[0] and not infos[0]["TimeLimit.truncated"]
+    assert not np.array_equal(obs[0], venv.blank)  # the new episode's first observation
 
 
 def test_ppo_learns_on_the_sb3_adapter():
