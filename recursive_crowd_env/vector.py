@@ -72,7 +72,7 @@ class CrowdVectorEnv:
     Per slot ``collisions`` (this episode), ``new_collisions`` (this step), ``goal_reached`` and
     ``has_target``; per world ``step``. With ``walker_infos=True``, ``infos["walkers"][e]`` is
     world ``e``'s ``{agent: WalkerInfo}`` as the parallel environment hands it out (what the
-    project's hand-written policies read), at a cost comparable to stepping.
+    project's hand-written policies read), at the cost of a dict per walker and neighbour.
 
     ## Arguments
     ``num_envs``, ``action_repeat``, ``ends_with``, ``walker_infos``, and every keyword
