@@ -150,6 +150,21 @@ def test_finished_walkers_are_zero_slots_until_their_world_resets():
     assert saw_zero_slot and not infos["active"][0, 0] and infos["active"][0, 1]
 
 
+def test_body_by_body_path_gives_the_same_floats_as_the_batch_buffers():
+    """The path for pymunk versions without ``pymunk.batch``."""
+    kwargs = {"scenario": "random", "scenario_kwargs": {"n_agents": 14}, "max_cycles": 60}
+    fast, slow = CrowdVectorEnv(2, **kwargs), CrowdVectorEnv(2, **kwargs)
+    slow._physics.use_batch = False
+    out_fast, out_slow = fast.reset(seed=1), slow.reset(seed=1)
+    rng = np.random.default_rng(2)
+    for _ in range(130):  # through an autoreset
+        assert np.array_equal(out_fast[0], out_slow[0])
+        actions = _actions(rng, (2, 14))
+        out_fast, out_slow = fast.step(actions), slow.step(actions)
+        assert np.array_equal(out_fast[1], out_slow[1])
+    assert np.array_equal(out_fast[4]["collisions"], out_slow[4]["collisions"])
+
+
 def test_reset_seeds_worlds_as_seed_plus_index():
     a = CrowdVectorEnv(3, scenario="random")
     b = CrowdVectorEnv(1, scenario="random")
