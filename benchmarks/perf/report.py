@@ -132,13 +132,16 @@ def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
     b = res.get("vector")
     if b:
         rates = b["walker_steps_per_s"]
+        # The targets are set for 64 worlds of 6 walkers; a quick run's smaller batch is shown
+        # but not judged.
+        judged = (b["settings"]["worlds"], b["settings"]["walkers"]) == (64, 6)
         for name, key, need, base in (("vector_vs_supersuit", "ratio_vs_supersuit", 10,
                                        "supersuit"),
                                       ("vector_vs_mpe", "ratio_vs_mpe", 5, b["mpe_baseline"])):
             ratio = b[key]
             out.append(_target(name, rates["batched"], "walker-steps/s", base,
                                rates.get(base) if base else None, ratio,
-                               None if ratio is None else ratio >= need,
+                               None if ratio is None or not judged else ratio >= need,
                                f"{b['settings']['worlds']} worlds x "
                                f"{b['settings']['walkers']} walkers"))
     lib = res.get("library")
