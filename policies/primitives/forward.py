@@ -20,7 +20,7 @@ import numpy as np
 from ._backend import _contiguous, _nb, _writable
 from ._numba_kernels import _CHUNK, _CLIP
 from .emissions import _blocks, _emission_plan, _frames, _is_emissions, _plan_blocks
-from .library import LOG_ZERO
+from .scoring_views import LOG_ZERO
 
 if TYPE_CHECKING:
     from .library import PrimitiveLibrary

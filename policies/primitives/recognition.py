@@ -18,7 +18,7 @@ import numpy as np
 from ._backend import _nb, _writable
 from .emissions import _apply_plan, _blocks, _columns, _is_emissions, _plan_blocks, _plan_of
 from .forward import _forward, _forward_logspace, _start
-from .library import LOG_ZERO
+from .scoring_views import LOG_ZERO
 from .viterbi import _viterbi_delta, _viterbi_path
 
 if TYPE_CHECKING:

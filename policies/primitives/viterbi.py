@@ -24,7 +24,7 @@ from .emissions import (
     _plan_of,
 )
 from .forward import STARTS, _start
-from .library import LOG_ZERO
+from .scoring_views import LOG_ZERO
 
 if TYPE_CHECKING:
     from .library import PrimitiveLibrary
