@@ -26,18 +26,14 @@ import numpy as np
 from .library import PrimitiveLibrary
 
 if TYPE_CHECKING:
-    from .demonstrations import (
-        LABELS,
-        Demonstration,
-        Recording,
-        demonstrations_of,
-        generate_recordings,
-    )
+    from .demonstrations import LABELS, generate_recordings
+    from .recording import Demonstration, Recording, demonstrations_of
 
 # The generator needs recursive_crowd_env, whose import pulls in gymnasium, PettingZoo and
 # pymunk: loaded on first use, so that loading the library stays cheap.
-_LAZY = {name: ".demonstrations" for name in
-         ("LABELS", "Demonstration", "Recording", "demonstrations_of", "generate_recordings")}
+_LAZY = {"LABELS": ".demonstrations", "generate_recordings": ".demonstrations",
+         "Demonstration": ".recording", "Recording": ".recording",
+         "demonstrations_of": ".recording"}
 
 
 def __getattr__(name: str):

@@ -28,17 +28,13 @@ Timing matches what an agent in the environment sees: sensing radius 2.5 m, a de
 fast pairs that would otherwise have no room to resolve), 0.6-1.3 s into the recording, and the
 straight-line meeting falls at 1.6-3.1 s, so the closest approach is well inside the 4 s.
 
-The heading follows the path tangent (people turn rather than side-step); the forward speed is
-the planned speed, and smooth noise (a few low-frequency sinusoids, faded in over the first
-1 s: about 0.02 m/s on speed, a few mm on the lateral offset) makes no two walks identical.
-Each walker's plan is turned into a command sequence (forward m/s, lateral m/s, yaw rate rad/s)
-and integrated with :func:`recursive_crowd_env.kinematics.integrate_commands`, the environment's
-own command model; every command is inside the action bounds and every change inside
-``MAX_LINEAR_ACCEL`` and ``MAX_YAW_ACCEL``, so the commands replay exactly in the environment
-(walkers placed at ``starts``, facing their goals, already walking at ``speeds``, yaw rate 0,
-gait phase 0). The 26-dim state vectors come from
-:func:`recursive_crowd_env.kinematics.state_sequence`, the code of the environment's
-observations, with the partner attended throughout.
+The heading follows the path tangent and smooth noise (a few low-frequency sinusoids, faded in
+over the first 1 s: about 0.02 m/s on speed, a few mm on the lateral offset) makes no two walks
+identical. Each walker's plan becomes a command sequence (:mod:`.walk_plans`) integrated with
+:func:`recursive_crowd_env.kinematics.integrate_commands`, the environment's own command model,
+so the commands replay exactly in the environment (walkers placed at ``starts``, facing their
+goals, already walking at ``speeds``, yaw rate 0, gait phase 0). A :class:`Recording`
+(:mod:`.recording`) gives the 26-dim state vectors of either walker.
 
 Labels describe what each walker does, left and right in that walker's own frame. Every
 recording gives two demonstrations, one from each walker's point of view, labelled
@@ -51,28 +47,25 @@ proportions (:data:`DEFAULT_MIX`) and shuffled by the seed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from recursive_crowd_env.constants import (
-    ACTION_HIGH,
-    ACTION_LOW,
-    COLLISION_DISTANCE,
-    DT,
-    MAX_LINEAR_ACCEL,
-    MAX_YAW_ACCEL,
-    MAX_YAW_RATE,
-    PARTNER_DIMS,
-)
-from recursive_crowd_env.kinematics import integrate_commands, state_sequence
-from recursive_crowd_env.state_vector import (
-    NO_PARTNER,
-    PARTNER_FRAMES,
-    rotate_to_frame,
-    wrap_angle,
-    wrap_relative_heading,
+from recursive_crowd_env.constants import COLLISION_DISTANCE, DT
+from recursive_crowd_env.kinematics import integrate_commands
+from recursive_crowd_env.state_vector import wrap_angle, wrap_relative_heading
+
+from .recording import Demonstration, Recording, demonstrations_of
+from .walk_plans import (
+    LINEAR_ACCEL_LIMIT,
+    WalkPlan,
+    commands_from_path,
+    minimum_jerk,
+    plan_to_world,
+    pulse,
+    smooth_noise,
+    swerve_profile,
+    within_bounds,
 )
 
 N_FRAMES = 400
@@ -116,125 +109,8 @@ CONFLICT_DISTANCE = 0.45
 NO_CONFLICT_DISTANCE = 1.0
 """Least centre distance of a no-conflict recording, m."""
 
-# Margins below the environment's bounds, so that noise never reaches the clamp.
-_YAW_RATE_LIMIT = 0.8 * MAX_YAW_RATE
-_YAW_ACCEL_LIMIT = 0.8 * MAX_YAW_ACCEL
-_LINEAR_ACCEL_LIMIT = 0.8 * MAX_LINEAR_ACCEL
-_LATERAL_SPEED_SHARE = 0.65  # peak lateral rate / forward speed: heading within about 40 deg
-
 _GOAL_BEYOND = 1.5  # m past where the walker would be at the end of the recording
 _MAX_ATTEMPTS = 200
-
-
-def minimum_jerk(tau):
-    """Minimum-jerk rise from 0 to 1 over ``tau`` in [0, 1] (clipped outside)."""
-    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
-    return tau ** 3 * (10.0 + tau * (-15.0 + 6.0 * tau))
-
-
-def _pulse(t, start, rise, end, fall):
-    """0 -> 1 (minimum jerk over ``rise`` s from ``start``) -> 0 (over ``fall`` s from ``end``)."""
-    return minimum_jerk((t - start) / rise) - minimum_jerk((t - end) / fall)
-
-
-@dataclass(frozen=True)
-class Demonstration:
-    """One walker's point of view on a recording.
-
-    ``sequence`` (T, 26): state vectors of the self attending to the other; ``labels``:
-    ``{"self": label, "other": label}``; ``conditions``: JSON-able dict (m, s, rad, m/s).
-    """
-
-    sequence: np.ndarray
-    labels: dict[str, str]
-    conditions: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class Recording:
-    """Two walkers passing each other, ``N_FRAMES`` frames at ``dt`` s.
-
-    Arrays have a leading walker axis of 2: ``positions`` (2, T, 2) m, ``headings`` (2, T) rad
-    (unwrapped, as pymunk keeps them), ``velocities`` (2, T, 2) m/s world, ``yaw_rates`` (2, T)
-    rad/s, ``commands`` (2, T-1, 3) the trunk commands that produce them from frame 0,
-    ``starts``/``goals`` (2, 2) m, ``speeds`` (2,) the walking (and initial) speeds m/s.
-    ``labels`` (2,) what each walker does; ``conditions`` one JSON-able dict per walker, from
-    its own point of view.
-    """
-
-    index: int
-    seed: int
-    dt: float
-    positions: np.ndarray
-    headings: np.ndarray
-    velocities: np.ndarray
-    yaw_rates: np.ndarray
-    commands: np.ndarray
-    starts: np.ndarray
-    goals: np.ndarray
-    speeds: np.ndarray
-    labels: tuple[str, str]
-    conditions: tuple[dict[str, Any], dict[str, Any]] = field(repr=False)
-    # The gait model steps frame by frame, the slow part of a view: computed once per view.
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
-
-    @property
-    def n_frames(self) -> int:
-        return int(self.positions.shape[1])
-
-    def distances(self) -> np.ndarray:
-        """(T,) centre distance between the two walkers, m."""
-        return np.hypot(*(self.positions[0] - self.positions[1]).T)
-
-    def state_sequence(self, walker: int, frame: str = "reference",
-                       sensing_radius: float | None = None) -> np.ndarray:
-        """(T, 26) state vectors of ``walker`` (0 or 1) attending to the other.
-
-        With ``sensing_radius`` (m) the partner is attended only while closer than that, as in
-        the environment: elsewhere the neck looks ahead and ``p`` is ``NO_PARTNER``, so the
-        vectors equal the environment's observations. By default (the paper's motion capture,
-        and the primitives' training data) the partner is attended throughout.
-        """
-        if frame not in PARTNER_FRAMES:
-            raise ValueError(f"unknown partner frame {frame!r}; expected one of {PARTNER_FRAMES}")
-        if walker not in (0, 1):
-            raise ValueError(f"walker must be 0 or 1, got {walker!r}")
-        key = (walker, frame, None if sensing_radius is None else float(sensing_radius))
-        if key not in self._cache:
-            self._cache[key] = self._state_sequence(walker, frame, sensing_radius)
-        return self._cache[key].copy()
-
-    def _state_sequence(self, walker, frame, sensing_radius):
-        i, j = walker, 1 - walker
-        attended = None if sensing_radius is None else self.distances() < sensing_radius
-        seq = state_sequence(
-            self.positions[i], self.headings[i], self.velocities[i], self.yaw_rates[i],
-            self.positions[j], self.headings[j], dt=self.dt, frame=frame,
-            start=self.starts[i], goal=self.goals[i], attended=attended, phase0=0.0)
-        if attended is not None:
-            seq[~attended, PARTNER_DIMS] = NO_PARTNER
-        return seq
-
-    def sequences(self, frame: str = "reference",
-                  sensing_radius: float | None = None) -> list[Demonstration]:
-        """The two demonstrations, walker 0's point of view first (see :meth:`state_sequence`)."""
-        out = []
-        for i in (0, 1):
-            cond = dict(self.conditions[i], frame=frame)
-            out.append(Demonstration(self.state_sequence(i, frame, sensing_radius),
-                                     {"self": self.labels[i], "other": self.labels[1 - i]},
-                                     cond))
-        return out
-
-    def scenario_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of the environment's ``custom`` scenario that set up frame 0."""
-        return {
-            "starts": self.starts.tolist(),
-            "goals": self.goals.tolist(),
-            "speeds": self.speeds.tolist(),
-            "headings": self.headings[:, 0].tolist(),
-            "initial_speeds": self.speeds.tolist(),
-        }
 
 
 def allocate_mix(n_recordings: int, mix: dict[tuple[str, str], float] | None = None):
@@ -269,32 +145,8 @@ def generate_recordings(n_recordings: int = 100, seed: int = 0,
             for i in range(n_recordings)]
 
 
-def demonstrations_of(recordings: list[Recording], frame: str = "reference") -> list[Demonstration]:
-    """All demonstrations of ``recordings``, two per recording, in order."""
-    return [d for r in recordings for d in r.sequences(frame)]
-
-
 # --------------------------------------------------------------------------------------------
 # One recording
-
-
-def _smooth_noise(rng, t, amplitude, freq_range, n=3):
-    """Sum of ``n`` sinusoids (std about ``amplitude``), faded in over the first second.
-
-    The fade keeps frame 0 (walking straight at the nominal speed, yaw rate 0) continuous with
-    the frames after it: without it the first step would need a jump in yaw rate.
-    """
-    out = np.zeros_like(t)
-    for _ in range(n):
-        f = rng.uniform(*freq_range)
-        out += rng.uniform(0.5, 1.5) * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
-    return amplitude * np.sqrt(2.0 / n) * out * minimum_jerk(t / 1.0)
-
-
-def _walk(t, along_speed, lateral):
-    """Positions (T, 2) in a walker's line frame from its along-line speed and lateral offset."""
-    x = np.concatenate([[0.0], np.cumsum(along_speed[1:]) * (t[1] - t[0])])
-    return np.stack([x, lateral], axis=-1)
 
 
 def _min_distance(a, b):
@@ -306,77 +158,6 @@ def _min_distance(a, b):
 def _first_below(distance, threshold):
     hits = np.flatnonzero(distance < threshold)
     return int(hits[0]) if hits.size else None
-
-
-@dataclass
-class _Plan:
-    """A walker's planned motion in its line frame: forward speed s(t) and lateral offset y(t)."""
-
-    speed: np.ndarray
-    lateral: np.ndarray
-
-    def along(self, dt):
-        lateral_rate = np.gradient(self.lateral, dt)
-        return np.sqrt(np.maximum(self.speed ** 2 - lateral_rate ** 2, 0.0))
-
-
-def _to_world(plan: _Plan, t, origin, heading):
-    """World positions (T, 2) of a plan whose line starts at ``origin`` with ``heading``."""
-    local = _walk(t, plan.along(t[1] - t[0]), plan.lateral)
-    c, s = np.cos(heading), np.sin(heading)
-    return origin + local @ np.array([[c, s], [-s, c]])
-
-
-def _commands_from_path(positions, line_heading, initial_speed, dt):
-    """Commands (T-1, 3) that drive a walker exactly along ``positions`` (T, 2).
-
-    The environment's step sets the velocity, then moves by velocity * dt and turns by yaw
-    rate * dt; so the velocity at frame k+1 is the finite difference of the path, the heading
-    its direction, and the command at step k that velocity in the frame of heading k.
-    """
-    v = np.empty_like(positions)
-    v[0] = initial_speed * np.array([np.cos(line_heading), np.sin(line_heading)])
-    v[1:] = np.diff(positions, axis=0) / dt
-    heading = np.empty(len(positions))
-    heading[0] = line_heading
-    direction = np.arctan2(v[1:, 1], v[1:, 0])
-    heading[1:] = line_heading + np.cumsum(wrap_angle(np.diff(np.concatenate(
-        [[line_heading], direction]))))
-    yaw = np.concatenate([[0.0], np.diff(heading) / dt])
-    planar = rotate_to_frame(v[1:], heading[:-1])
-    commands = np.concatenate([planar, yaw[1:, None]], axis=1)
-    return commands, v, heading, yaw
-
-
-def _within_bounds(commands, v, yaw, dt):
-    """True when the commands are reached exactly under the environment's bounds, with margin."""
-    if np.any(commands < ACTION_LOW + 1e-6) or np.any(commands > ACTION_HIGH - 1e-6):
-        return False
-    if np.max(np.abs(yaw)) > _YAW_RATE_LIMIT:
-        return False
-    if np.max(np.abs(np.diff(yaw))) / dt > _YAW_ACCEL_LIMIT:
-        return False
-    return np.max(np.hypot(*np.diff(v, axis=0).T)) / dt <= _LINEAR_ACCEL_LIMIT
-
-
-def _swerve_profile(t, amplitude_needed, t_on, t_meet, speed, rng):
-    """Lateral offset (T,) of a swerve reaching ``amplitude_needed`` m by ``t_meet`` s.
-
-    The rise duration starts at 1.0-1.25 times the time to the meeting and grows until the peak
-    lateral rate, acceleration and jerk fit a walker at ``speed`` m/s (turning, not crabbing).
-    """
-    lead = t_meet - t_on
-    rise = rng.uniform(1.0, 1.25) * lead
-    for _ in range(60):
-        amplitude = amplitude_needed / max(float(minimum_jerk(lead / rise)), 1e-3)
-        ok = (1.875 * amplitude / rise <= _LATERAL_SPEED_SHARE * speed
-              and 5.77 * amplitude / rise ** 2 <= 0.8 * min(_YAW_RATE_LIMIT * speed,
-                                                            _LINEAR_ACCEL_LIMIT)
-              and 60.0 * amplitude / rise ** 3 <= 0.8 * _YAW_ACCEL_LIMIT * speed)
-        if ok:
-            break
-        rise *= 1.06
-    return amplitude, rise
 
 
 def _generate_one(index, seed, kind, maneuver, rng) -> Recording:
@@ -434,16 +215,16 @@ def _attempt_one(index, seed, kind, maneuver, rng, t):
     if t_meet - t_on < 0.8:
         return None
 
-    speed_m = u_m * (1.0 + _smooth_noise(rng, t, 0.015, (0.2, 0.8)))
-    speed_s = u_s * (1.0 + _smooth_noise(rng, t, 0.015, (0.2, 0.8)))
-    lat_m = _smooth_noise(rng, t, 0.004, (0.15, 0.5))
-    lat_s = _smooth_noise(rng, t, 0.004, (0.15, 0.5))
+    speed_m = u_m * (1.0 + smooth_noise(rng, t, 0.015, (0.2, 0.8)))
+    speed_s = u_s * (1.0 + smooth_noise(rng, t, 0.015, (0.2, 0.8)))
+    lat_m = smooth_noise(rng, t, 0.004, (0.15, 0.5))
+    lat_s = smooth_noise(rng, t, 0.004, (0.15, 0.5))
     details: dict[str, Any] = {}
 
     start_m = np.array([-u_m * t_meet, 0.0])
     start_s = meet_s - u_s * t_meet * b_dir
-    straight_m = _to_world(_Plan(speed_m, lat_m), t, start_m, 0.0)
-    straight_s = _to_world(_Plan(speed_s, lat_s), t, start_s, rel)
+    straight_m = plan_to_world(WalkPlan(speed_m, lat_m), t, start_m, 0.0)
+    straight_s = plan_to_world(WalkPlan(speed_s, lat_s), t, start_s, rel)
     straight_min, straight_k = _min_distance(straight_m, straight_s)
     conflict = kind != "no_conflict"
     if conflict and straight_min >= CONFLICT_DISTANCE:
@@ -457,10 +238,10 @@ def _attempt_one(index, seed, kind, maneuver, rng, t):
         else:
             needed = rng.uniform(0.85, 1.05) + side * offset
         needed = max(needed, 0.3)
-        amplitude, rise = _swerve_profile(t, needed, t_on, t[k_meet], u_m, rng)
+        amplitude, rise = swerve_profile(t, needed, t_on, t[k_meet], u_m, rng)
         back_at = max(t[k_meet] + rng.uniform(0.2, 0.6), t_on + rise)
         back = rng.uniform(1.0, 1.6) * max(rise / 1.25, 1.0)
-        shape = _pulse(t, t_on, rise, back_at, back)
+        shape = pulse(t, t_on, rise, back_at, back)
         lateral = lat_m + side * amplitude * shape
         if maneuver == "pass_behind":
             low = rng.uniform(0.45, 0.65)
@@ -473,7 +254,7 @@ def _attempt_one(index, seed, kind, maneuver, rng, t):
                        side="left" if side > 0 else "right", min_speed=float(u_m * (1 - dip)))
     elif maneuver == "slow":
         low = rng.uniform(0.2, 0.45)
-        fall = max(rng.uniform(0.7, 1.1), 1.875 * u_m * (1 - low) / (0.7 * _LINEAR_ACCEL_LIMIT))
+        fall = max(rng.uniform(0.7, 1.1), 1.875 * u_m * (1 - low) / (0.7 * LINEAR_ACCEL_LIMIT))
         # Speed up once S is RESOLVED_DISTANCE past M's line (its lateral position).
         lateral_s = straight_s[:, 1] * -from_side            # S's progress across the line
         cleared = _first_below(-lateral_s, -RESOLVED_DISTANCE)
@@ -481,14 +262,14 @@ def _attempt_one(index, seed, kind, maneuver, rng, t):
             return None
         rise_at = max(t[cleared] + rng.uniform(0.0, 0.3), t_on + fall)
         rise = rng.uniform(0.8, 1.2)
-        speed = speed_m * (1.0 - (1.0 - low) * _pulse(t, t_on, fall, rise_at, rise))
+        speed = speed_m * (1.0 - (1.0 - low) * pulse(t, t_on, fall, rise_at, rise))
         lateral = lat_m
         details.update(min_speed=float(u_m * low), brake_time=float(fall),
                        resume_time=float(rise_at), resume_duration=float(rise))
     else:
         speed, lateral = speed_m, lat_m
 
-    path_m = _to_world(_Plan(speed, lateral), t, start_m, 0.0)
+    path_m = plan_to_world(WalkPlan(speed, lateral), t, start_m, 0.0)
     path_s = straight_s
     closest, k_close = _min_distance(path_m, path_s)
     if conflict and closest < RESOLVED_DISTANCE:
@@ -512,8 +293,8 @@ def _attempt_one(index, seed, kind, maneuver, rng, t):
 
     sim = []
     for i in (0, 1):
-        commands, v, heading, yaw = _commands_from_path(paths[i], line_headings[i], u0[i], DT)
-        if not _within_bounds(commands, v, yaw, DT):
+        commands, v, heading, yaw = commands_from_path(paths[i], line_headings[i], u0[i], DT)
+        if not within_bounds(commands, v, yaw, DT):
             return None
         pos, hd, vel, yr = integrate_commands(paths[i][0], line_headings[i], v[0], 0.0, commands)
         sim.append((pos, hd, vel, yr, commands))

@@ -248,9 +248,9 @@ class Pair:
         return [(seqs[k], self.view_labels(k), self.conditions(k, frame)) for k in (0, 1)]
 
     def sequences(self, frame: str = "reference"):
-        """Both views as :class:`policies.primitives.demonstrations.Demonstration`, the type
+        """Both views as :class:`policies.primitives.recording.Demonstration`, the type
         of the synthetic demonstrations, person ``ids[0]`` first."""
-        from policies.primitives.demonstrations import Demonstration
+        from policies.primitives.recording import Demonstration
 
         return [Demonstration(seq, labels, cond) for seq, labels, cond in self.views(frame)]
 
