@@ -7,6 +7,8 @@ project; point the functions at a directory holding them (``../shared/data/pedes
 
 - :mod:`.loaders`: read Social-GAN text files and ETH ``obsmat.txt`` into tracks;
 - :mod:`.pairs`: cut two-person passing encounters into 100 Hz, 26-dim training sequences;
+- :mod:`.smoothing`: the smoothing splines and headings it resamples the tracks with;
+- :mod:`.encounter`: one encounter (:class:`Pair`) and its two points of view;
 - :mod:`.library`: train a primitive library on them.
 """
 
@@ -18,8 +20,8 @@ _EXPORTS = {
     "CONVENTIONAL_DT": "loaders", "ETH_BIWI_DT": "loaders", "Track": "loaders",
     "TrackFile": "loaders", "TrackFormatError": "loaders", "default_dt": "loaders",
     "load_tracks": "loaders", "resolve_scene": "loaders", "scene_files": "loaders",
-    "LABELS": "pairs", "Pair": "pairs", "PairParams": "pairs", "PairStats": "pairs",
-    "RawWindow": "pairs", "count_pairs": "pairs", "extract_pairs": "pairs",
+    "LABELS": "pairs", "Pair": "encounter", "PairParams": "pairs", "PairStats": "pairs",
+    "RawWindow": "encounter", "count_pairs": "pairs", "extract_pairs": "pairs",
     "scene_pairs": "pairs", "training_views": "pairs",
     "build_realdata_library": "library",
 }
