@@ -31,7 +31,7 @@ __all__ = sorted(_EXPORTS)
 
 def __getattr__(name):
     # Lazy, so that ``python -m policies.realdata.pairs`` does not import pairs twice and the
-    # training code (hmmlearn, about 1 s) loads only when a library is built.
+    # training code (hmmlearn, slow to import) loads only when a library is built.
     if name in _EXPORTS:
         return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,7 +1,7 @@
 """Real tracks as smooth motion: gap-free pieces, smoothing splines, headings.
 
 The annotations are clicked by hand: an interpolating spline turns their centimetre jitter
-into yaw rates of 0.3 rad/s on straight walks, so each gap-free piece of a track is fitted by a
+into spurious yaw rates on straight walks, so each gap-free piece of a track is fitted by a
 cubic smoothing spline of x(t) and y(t) (``scipy.interpolate.UnivariateSpline``, residual
 budget ``smoothing`` m per sample) and evaluated at the environment's 100 Hz. A person's
 heading is the direction of the smoothed velocity (held while slower than 0.2 m/s), so the
