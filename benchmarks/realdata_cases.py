@@ -113,7 +113,8 @@ def observed_views(observed: np.ndarray, window: int):
     # The pairs' private helpers, so that test inputs are resampled exactly as the real-data
     # primitives' training sequences were.
     from policies.history import Window
-    from policies.realdata.pairs import PairParams, _heading_from_velocity, _Smooth
+    from policies.realdata.pairs import PairParams
+    from policies.realdata.smoothing import SmoothedPiece, heading_from_velocity
     from policies.recursive import View
     from recursive_crowd_env.constants import DT
     from recursive_crowd_env.kinematics import state_sequence
@@ -124,12 +125,12 @@ def observed_views(observed: np.ndarray, window: int):
     smoothing = PairParams().smoothing
     pos, vel, head, yaw, anchors, goals = [], [], [], [], [], []
     for k in (0, 1):
-        spline = _Smooth(t, observed[k], smoothing)
+        spline = SmoothedPiece(t, observed[k], smoothing)
         p, v = spline.position(grid), spline.velocity(grid)
         lead = v[grid <= _LEAD_IN + 1e-9].mean(axis=0)
         speed = float(np.hypot(*lead))
         direction = lead / speed if speed > 1e-9 else np.array([1.0, 0.0])
-        h = _heading_from_velocity(v, float(np.arctan2(direction[1], direction[0])))
+        h = heading_from_velocity(v, float(np.arctan2(direction[1], direction[0])))
         pos.append(p)
         vel.append(v)
         head.append(h)

@@ -51,10 +51,6 @@ from .encounter import INTERACTION_DISTANCE, Pair, RawWindow
 from .loaders import Track, TrackFile, load_tracks, resolve_scene, scene_files
 from .smoothing import SmoothedPiece, gap_free_pieces, heading_from_velocity
 
-# The names benchmarks.realdata_cases imports, to resample its test inputs as the extraction does.
-_Smooth = SmoothedPiece
-_heading_from_velocity = heading_from_velocity
-
 __all__ = [
     "GOAL_MODES",
     "INTERACTION_DISTANCE",
