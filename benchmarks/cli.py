@@ -21,6 +21,7 @@ limit_blas_threads()
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import math  # noqa: E402
 import sys  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -46,7 +47,21 @@ def _scenario_arg(text: str) -> tuple[str, Any]:
         parsed = json.loads(value)
     except ValueError:
         parsed = value
+    if not _finite(parsed):
+        raise argparse.ArgumentTypeError(f"{text!r}: numbers must be finite (JSON reads "
+                                         "Infinity, NaN and 1e999 as non-finite)")
     return key.strip(), parsed
+
+
+def _finite(value: Any) -> bool:
+    """Whether every number in a parsed JSON value is finite."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, list):
+        return all(_finite(v) for v in value)
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    return True
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -157,6 +172,19 @@ def fail(message: str, code: int = 2):
     raise SystemExit(code)
 
 
+def _unsaved(exc: OSError, command: str) -> str:
+    """The one line of a run that could not write: what failed and how to finish the run."""
+    from .rundir import held
+
+    what = f"cannot write {exc.filename}" if exc.filename else "cannot write"
+    text = f"{what}: {exc.strerror or exc}"
+    directories = held()
+    if directories and command in ("run", "compare", "paper"):
+        text += (f"; the episodes saved before are kept: once it can write, finish with "
+                 f"{PROG} {command} --resume {directories[0]}")
+    return text
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -189,6 +217,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. piped into head: the reader has what it wanted
         sys.stderr.close()
         return 0
+    except OSError as exc:  # a full disk, a directory removed under the run, ...
+        fail(_unsaved(exc, args.command), 1)
 
 
 if __name__ == "__main__":  # pragma: no cover

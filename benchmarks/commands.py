@@ -48,21 +48,35 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_")[:60] or "run"
 
 
-def _resume_config(args, command: str) -> dict[str, Any]:
-    from .rundir import read_json
+# The runs inside a compare or paper directory, and the command that finishes them (with the
+# parent directory's path, two levels up).
+_SUB_RUNS = {"compare-run": "compare", "paper-run": "paper"}
+
+
+def _resume_config(args, command: str, required: tuple[str, ...] = ()) -> dict[str, Any]:
+    from .rundir import hold, read_json
     from .runspec import BenchmarkError
 
     path = args.resume / "config.json"
     if not path.exists():
         raise BenchmarkError(f"--resume {args.resume}: no config.json there")
+    hold(args.resume)
     try:
         config = read_json(path)
     except ValueError as exc:
         raise BenchmarkError(f"--resume {args.resume}: unreadable config.json ({exc})") from None
-    if config.get("command") != command:
-        raise BenchmarkError(f"--resume {args.resume}: it holds a {config.get('command')!r} "
-                             f"run; use {PROG} {config.get('command')} --resume "
-                             f"{args.resume}")
+    found = config.get("command")
+    if found in _SUB_RUNS:
+        parent = args.resume.parent.parent
+        raise BenchmarkError(f"--resume {args.resume}: it is one run of a {_SUB_RUNS[found]} "
+                             f"in {parent}; finish that with {PROG} {_SUB_RUNS[found]} "
+                             f"--resume {parent}")
+    if found != command:
+        raise BenchmarkError(f"--resume {args.resume}: it holds a {found!r} run; use {PROG} "
+                             f"{found} --resume {args.resume}")
+    for key in required:
+        if key not in config:
+            raise BenchmarkError(f"{path}: no {key!r}; not a complete {command} config")
     for name in ("scenario", "policies", "scenario_arg", "only", "out", "seed", "max_cycles"):
         value = getattr(args, name, None)
         if value not in (None, [], ""):
@@ -104,14 +118,14 @@ def _finish(lost: int, states, command: str, top: Path) -> int:
 def run(args, argv) -> int:
     """``run``: one scenario, one SPEC, N seeded episodes."""
     from .provenance import run_provenance
-    from .rundir import check_fresh, prepare, run_config
+    from .rundir import hold, prepare, run_config, spec_from_config
     from .runspec import RunSpec, check_run
     from .summary import summary_markdown
 
     _check_backend(args)
     if args.resume:
         config = _resume_config(args, "run")
-        spec = RunSpec.from_dict(config)
+        spec = spec_from_config(config, args.resume / "config.json")
         if args.episodes is not None:
             spec = spec.with_episodes(args.episodes)
             config = {**config, "episodes": args.episodes}
@@ -126,8 +140,8 @@ def run(args, argv) -> int:
                        episodes=args.episodes or DEFAULT_EPISODES, seed=args.seed or 0,
                        scenario_args=dict(args.scenario_arg), max_cycles=args.max_cycles)
         out = args.out or _default_out("run", _slug(args.scenario))
-        check_fresh(out)
         checked = check_run(spec)
+        hold(out, fresh=True)
         state = prepare(checked, out, config=run_config(checked, run_provenance([PROG, *argv])))
     lost = _execute(args, [state], "run", out)
     # The terminal gets the tables; summary.md has the definitions too.
@@ -146,18 +160,18 @@ def run(args, argv) -> int:
 def compare(args, argv) -> int:
     """``compare``: every SPEC on every scenario with the same seeds."""
     from .provenance import run_provenance, write_json
-    from .rundir import check_fresh, prepare, read_json, run_config
+    from .rundir import hold, prepare, read_json, run_config, spec_from_config
     from .runspec import RunSpec, check_run
     from .summary import compare_report
 
     _check_backend(args)
     if args.resume:
-        config = _resume_config(args, "compare")
+        config = _resume_config(args, "compare", required=("runs",))
         out = args.resume
         states = []
         for rel in config["runs"]:
             sub = read_json(out / rel / "config.json")
-            spec = RunSpec.from_dict(sub)
+            spec = spec_from_config(sub, out / rel / "config.json")
             if args.episodes is not None:
                 spec = spec.with_episodes(args.episodes)
                 sub = {**sub, "episodes": args.episodes}
@@ -172,7 +186,6 @@ def compare(args, argv) -> int:
             raise BenchmarkError("compare needs at least one --policies SPEC")
         episodes, seed = args.episodes or DEFAULT_EPISODES, args.seed or 0
         out = args.out or _default_out("compare")
-        check_fresh(out)
         prov = run_provenance([PROG, *argv])
         plans = []
         for scenario in args.scenario:
@@ -181,6 +194,7 @@ def compare(args, argv) -> int:
                                seed=seed, scenario_args=dict(args.scenario_arg),
                                max_cycles=args.max_cycles, label=f"{scenario} · {policies}")
                 plans.append(check_run(spec))
+        hold(out, fresh=True)
         runs = []
         states = []
         for k, checked in enumerate(plans):
@@ -215,12 +229,12 @@ def paper(args, argv) -> int:
     from .paper_plots import plot_paper
     from .paper_report import report
     from .provenance import run_provenance, write_json
-    from .rundir import check_fresh, prepare, run_config
+    from .rundir import hold, prepare, run_config
     from .runspec import check_run
 
     _check_backend(args)
     if args.resume:
-        config = _resume_config(args, "paper")
+        config = _resume_config(args, "paper", required=("episodes", "seed", "groups"))
         out = args.resume
         episodes = args.episodes or config["episodes"]
         groups = config["groups"]
@@ -235,11 +249,12 @@ def paper(args, argv) -> int:
         groups = paper_plan.parse_groups(args.only)
         episodes, seed = args.episodes or PAPER_EPISODES, args.seed or 0
         out = args.out or _default_out("paper")
-        check_fresh(out)
         plan = paper_plan.plan(episodes=episodes, seed=seed, max_cycles=args.max_cycles,
                           groups=groups)
         prov = run_provenance([PROG, *argv])
     checked = [(key, check_run(spec)) for key, spec in plan.runs.items()]
+    if not args.resume:
+        hold(out, fresh=True)
     states = []
     for key, run in checked:
         directory = out / "runs" / key

@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import time
 import traceback
@@ -14,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .explanations import explanation_problem
 from .metrics import episode_metrics
 from .runspec import CheckedRun, episode_seed
 from .yielding import yield_analysis
@@ -23,26 +26,40 @@ LATENCY_SAMPLE = 200
 
 
 class _CheckedPolicy:
-    """Names a policy by its SPEC entry and turns a bad action into an exception in ``act``.
+    """Names a policy by its SPEC entry and turns whatever the policy does wrong into an
+    exception raised where ``run_episode(catch_errors=True)`` keeps the record of the episode so
+    far: an action the environment would reject, an explanation the benchmark cannot read
+    (:func:`~benchmarks.explanations.explanation_problem`), a ``sys.exit``.
 
-    The entry (``level:2``, not the class's own name) is what tables group by, and an action
-    that the environment would reject is caught where ``run_episode(catch_errors=True)`` keeps
-    the record of the episode so far.
+    The entry (``level:2``, not the class's own name) is what tables group by.
     """
 
     def __init__(self, policy, entry: str):
         self._policy = policy
         self.name = entry
+        self._readable = None  # the latest explanation that passed the check
 
     @property
     def explanation(self):
-        return getattr(self._policy, "explanation", None)
+        with _exits_as_errors(self.name, "explanation"):
+            explanation = getattr(self._policy, "explanation", None)
+        # Policies republish the same object until they decide again: check each one once.
+        if explanation is not None and explanation is not self._readable:
+            problem = explanation_problem(explanation)
+            if problem is not None:
+                raise ValueError(f"policy {self.name!r} published an explanation the benchmark "
+                                 f"cannot read: {problem}")
+            self._readable = explanation
+        return explanation
 
     def reset(self, seed: int | None = None) -> None:
-        self._policy.reset(seed)
+        self._readable = None
+        with _exits_as_errors(self.name, "reset"):
+            self._policy.reset(seed)
 
     def act(self, observation, info):
-        action = self._policy.act(observation, info)
+        with _exits_as_errors(self.name, "act"):
+            action = self._policy.act(observation, info)
         try:
             arr = np.asarray(action, dtype=float)
         except (TypeError, ValueError):
@@ -51,7 +68,21 @@ class _CheckedPolicy:
         if arr.shape != (3,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"policy {self.name!r} returned {arr.tolist()!r}; expected 3 "
                              "finite numbers (forward m/s, lateral m/s, yaw rate rad/s)")
-        return arr.astype(np.float32)
+        # float32 as the action space says; a finite action beyond float32's range would
+        # become infinite there, and the environment clips it to its bounds anyway.
+        return np.clip(arr, -FLOAT32_MAX, FLOAT32_MAX).astype(np.float32)
+
+
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+@contextlib.contextmanager
+def _exits_as_errors(name: str, where: str):
+    """``sys.exit`` in a policy ends its episode, not the process that plays it."""
+    try:
+        yield
+    except SystemExit as exc:
+        raise RuntimeError(f"policy {name!r} called sys.exit({exc.code!r}) in {where}") from None
 
 
 def play_episode(job: dict[str, Any], index: int) -> dict[str, Any]:
@@ -76,16 +107,23 @@ def play_episode(job: dict[str, Any], index: int) -> dict[str, Any]:
         record = run_episode(env, policies, seed=seed, scenario_name=run.scenario,
                              catch_errors=True)
         env.close()
-    except Exception:
+    except (Exception, SystemExit):
         out.update(error=traceback.format_exc(), metrics={"error": 1.0}, agents={},
                    record=None, steps=0, wall_s=round(time.perf_counter() - started, 4))
         return out
-    metrics = json_clean(episode_metrics(record))
-    metrics["latency_ms"] = {k: _latency_sample(v)
-                             for k, v in metrics.get("latency_ms", {}).items()}
-    out.update(error=record.error, metrics=metrics, agents=json_clean(yield_analysis(record)),
-               record=compact_record(record), steps=record.steps,
-               wall_s=round(time.perf_counter() - started, 4))
+    try:
+        metrics = json_clean(episode_metrics(record))
+        metrics["latency_ms"] = {k: _latency_sample(v)
+                                 for k, v in metrics.get("latency_ms", {}).items()}
+        out.update(error=record.error, metrics=metrics,
+                   agents=json_clean(yield_analysis(record)), record=compact_record(record),
+                   steps=record.steps, wall_s=round(time.perf_counter() - started, 4))
+        json.dumps(out, allow_nan=False)  # what the run will write must be writable
+    except Exception:
+        # Something the checks above did not foresee: the episode's error, not the run's.
+        error = "".join(filter(None, [record.error, traceback.format_exc()]))
+        out.update(error=error, metrics={"error": 1.0}, agents={}, record=None,
+                   steps=record.steps, wall_s=round(time.perf_counter() - started, 4))
     return out
 
 

@@ -12,6 +12,8 @@ A run directory holds::
     summary.md      the same as markdown tables, with the metric definitions
     timing.json     wall-clock numbers (decision latencies, seconds per episode): these are the
                     only outputs that change from one machine or worker count to another
+    .lock           held by the process running or resuming the run (see :mod:`.dirlock`); it
+                    is neither a result nor a sign that the directory holds a run
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .dirlock import DirectoryInUse, DirectoryLock
 from .provenance import write_json
 from .runspec import BenchmarkError, CheckedRun, RunSpec, episode_seed, one_line
 from .yielding import YIELD_DEFINITION
@@ -46,6 +49,37 @@ class RunState:
     @property
     def entries(self) -> list[str]:
         return list(self.run.entries)
+
+
+_HELD: dict[Path, DirectoryLock] = {}  # the directories this process holds, until it exits
+
+
+def hold(directory: Path, fresh: bool = False) -> None:
+    """Hold ``directory`` (created if missing) for the rest of this process's life.
+
+    Call it before reading or writing anything of a run there: a second run or resume of the
+    same directory is then refused with :class:`BenchmarkError` naming the directory and the
+    process that holds it, and so is a directory that cannot be created or written. With
+    ``fresh``, a directory that already holds a run is refused too (:func:`check_fresh`), and
+    it is checked under the lock, so that two runs cannot both find it fresh.
+    """
+    directory = Path(directory)
+    key = directory.resolve()
+    if key not in _HELD:
+        try:
+            _HELD[key] = DirectoryLock(directory).acquire()
+        except DirectoryInUse as exc:
+            raise BenchmarkError(str(exc)) from None
+        except OSError as exc:
+            raise BenchmarkError(f"{directory}: cannot write a run there "
+                                 f"({exc.strerror or one_line(exc)})") from None
+    if fresh:
+        check_fresh(directory)
+
+
+def held() -> list[Path]:
+    """The directories this process holds, in the order it took them."""
+    return [lock.directory for lock in _HELD.values()]
 
 
 def check_fresh(directory: Path) -> None:
@@ -81,6 +115,26 @@ def prepare(run: CheckedRun, directory: Path, config: dict[str, Any] | None = No
     # A run resumed with fewer --episodes keeps its extra lines on disk but not in the summary.
     episodes = {i: ep for i, ep in episodes.items() if i < spec.episodes}
     return RunState(run, directory, episodes)
+
+
+def spec_from_config(config: dict[str, Any], path: Path) -> RunSpec:
+    """The :class:`RunSpec` a run's ``config.json`` (read from ``path``) gives.
+
+    ``BenchmarkError`` names the file and the first missing or ill-typed setting.
+    """
+    for key in ("scenario", "policies", "episodes", "seed"):
+        if key not in config:
+            raise BenchmarkError(f"{path}: no {key!r}; not a complete run config")
+    for key, kind in (("scenario", str), ("policies", str), ("episodes", int), ("seed", int),
+                      ("max_cycles", (int, type(None))), ("scenario_args", (dict, type(None)))):
+        value = config.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise BenchmarkError(f"{path}: {key!r} is {value!r}, of the wrong type")
+    if config["seed"] < 0 or config["episodes"] < 1 or (config.get("max_cycles") or 1) < 1:
+        raise BenchmarkError(f"{path}: 'seed' must be >= 0, 'episodes' and 'max_cycles' >= 1; "
+                             f"got {config['seed']}, {config['episodes']}, "
+                             f"{config.get('max_cycles')}")
+    return RunSpec.from_dict(config)
 
 
 def load_episodes(path: Path, repair: bool = False) -> dict[int, dict[str, Any]]:

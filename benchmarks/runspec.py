@@ -107,6 +107,9 @@ def check_run(spec: RunSpec) -> CheckedRun:
                              f"{', '.join(sorted(SCENARIOS))}")
     if isinstance(spec.episodes, bool) or int(spec.episodes) < 1:
         raise BenchmarkError(f"--episodes must be a positive integer, got {spec.episodes}")
+    if isinstance(spec.seed, bool) or not isinstance(spec.seed, (int, np.integer)) \
+            or spec.seed < 0:
+        raise BenchmarkError(f"--seed must be an integer >= 0, got {spec.seed}")
     if spec.max_cycles is not None and int(spec.max_cycles) < 1:
         raise BenchmarkError(f"--max-cycles must be a positive integer, got {spec.max_cycles}")
     try:
@@ -124,6 +127,9 @@ def check_run(spec: RunSpec) -> CheckedRun:
                              f"({one_line(exc)})") from None
     except Exception as exc:  # a user's module:callable may raise anything
         raise BenchmarkError(one_line(exc)) from None
+    except SystemExit as exc:
+        raise BenchmarkError(f"policies {spec.policies!r}: building a policy called "
+                             f"sys.exit({exc.code!r})") from None
     return CheckedRun(spec, agents, tuple(entries))
 
 

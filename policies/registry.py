@@ -108,6 +108,9 @@ def policy_factory(spec: str) -> Callable[[], Policy]:
         except ImportError as exc:
             raise ValueError(f"policy {spec!r}: cannot import module {module_name!r} "
                              f"({exc})") from None
+        except SystemExit as exc:  # a script rather than a module: it must not end the caller
+            raise ValueError(f"policy {spec!r}: importing module {module_name!r} called "
+                             f"sys.exit({exc.code!r})") from None
         target = getattr(module, attr, None)
         if target is None or not callable(target):
             raise ValueError(f"policy {spec!r}: module {module_name!r} has no callable "
