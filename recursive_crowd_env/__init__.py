@@ -12,7 +12,7 @@ from __future__ import annotations
 from . import constants, gait, kinematics, recursive_crowd_v0, state_vector
 from .config import DEFAULTS
 from .crowd import CrowdPolicy
-from .crowd_env import CrowdParallelEnv
+from .crowd_env import CrowdParallelEnv, ResetNeeded
 from .infos import NeighbourInfo, WalkerInfo
 from .observations import extended_observation
 from .recursive_crowd_v0 import env, parallel_env, raw_env
@@ -22,7 +22,7 @@ from .single_robot import SingleRobotEnv
 __version__ = "0.1.0"
 
 __all__ = [
-    "DEFAULTS", "SCENARIOS", "CrowdParallelEnv", "CrowdPolicy", "NeighbourInfo",
+    "DEFAULTS", "SCENARIOS", "CrowdParallelEnv", "CrowdPolicy", "NeighbourInfo", "ResetNeeded",
     "SingleRobotEnv", "WalkerInfo", "constants", "env", "extended_observation", "gait",
     "kinematics", "make_scenario", "parallel_env", "raw_env", "recursive_crowd_v0",
     "state_vector",

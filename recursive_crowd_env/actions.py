@@ -6,6 +6,9 @@ import math
 
 import numpy as np
 
+NUMERIC_KINDS = "fiu"
+"""numpy dtype kinds an action may have: floating, signed and unsigned integers."""
+
 
 def commands_from_actions(actions, agents: list[str], index: dict[str, int],
                           live: np.ndarray) -> np.ndarray:
@@ -14,19 +17,22 @@ def commands_from_actions(actions, agents: list[str], index: dict[str, int],
     (indices ``live`` among the ``index`` of possible ones).
 
     ``ValueError`` names the first problem: not a dict, an unknown or missing agent, a value
-    that is not numeric, of the wrong shape, NaN or infinite."""
+    that is not numeric (of a dtype other than integer or floating: strings, booleans, objects,
+    complex numbers), of the wrong shape, NaN or infinite. Finite values, however large, are
+    valid: the kinematics clip them to the action bounds."""
     if not isinstance(actions, dict):
         raise ValueError(f"actions must be a dict agent -> array, got {type(actions).__name__}")
     n = len(index)
     if actions.keys() <= index.keys():
         try:
-            arr = np.array([actions[a] for a in agents], dtype=float)
+            values = [actions[a] for a in agents]
+            arr = np.array(values, dtype=float) if all(map(_numeric, values)) else None
         except (KeyError, TypeError, ValueError):
             arr = None
-        # A finite sum means finite entries (a false alarm on overflow only takes the slow
-        # path below, which finds the same), at a fraction of the cost of isfinite().all().
+        # The largest magnitude is finite exactly when every entry is, and unlike a sum it
+        # cannot overflow on large finite actions.
         if arr is not None and arr.shape == (len(agents), 3) and math.isfinite(
-                np.add.reduce(arr, axis=None)):
+                np.maximum.reduce(np.abs(arr), axis=None)):
             if arr.shape[0] == n:
                 return arr
             commands = np.zeros((n, 3))
@@ -42,9 +48,13 @@ def commands_from_actions(actions, agents: list[str], index: dict[str, int],
         if agent not in actions:
             raise ValueError(f"missing action for live agent {agent!r}")
         try:
-            arr = np.asarray(actions[agent], dtype=float)
+            arr = np.asarray(actions[agent])
         except (TypeError, ValueError) as exc:
             raise ValueError(f"action for agent {agent!r} is not numeric: {exc}") from None
+        if arr.dtype.kind not in NUMERIC_KINDS:
+            raise ValueError(f"action for agent {agent!r} is not numeric: an array of dtype "
+                             f"{arr.dtype} (expected integers or floats)")
+        arr = arr.astype(float)
         if arr.shape != (3,):
             raise ValueError(f"action for agent {agent!r} has shape {arr.shape}; "
                              "expected (3,) = (forward m/s, lateral m/s, yaw rate rad/s)")
@@ -54,3 +64,9 @@ def commands_from_actions(actions, agents: list[str], index: dict[str, int],
         commands[index[agent]] = arr
     return commands
 
+
+def _numeric(value) -> bool:
+    """Whether an action is of a numeric dtype (``float("1")`` and ``float(True)`` would
+    convert, but neither is a number)."""
+    dtype = value.dtype if isinstance(value, np.ndarray) else np.asarray(value).dtype
+    return dtype.kind in NUMERIC_KINDS

@@ -5,7 +5,6 @@ physics moves the bodies, :mod:`.perception` says who sees whom, :mod:`.observat
 from __future__ import annotations
 
 import functools
-import time
 from typing import Any
 
 import gymnasium
@@ -17,6 +16,7 @@ from .actions import commands_from_actions
 from .config import DEFAULTS, check_config
 from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
+from .lifecycle import ResetNeeded, check_seed, require_reset
 from .observations import neighbours_from_distances, neighbours_from_pairs, observation_bounds
 from .perception import nobody_seen, perceive
 from .physics import GRID_MIN_AGENTS, CrowdPhysics
@@ -24,7 +24,7 @@ from .rewards import RewardWeights, step_rewards
 from .scenarios import make_scenario
 from .state_vector import NO_PARTNER, partner_reference, rotate_to_frame, to_frame, wrap_angle
 
-__all__ = ["DEFAULTS", "RENDER_EVERY", "CrowdParallelEnv", "agent_names"]
+__all__ = ["DEFAULTS", "RENDER_EVERY", "CrowdParallelEnv", "ResetNeeded", "agent_names"]
 
 RENDER_EVERY = 4
 """Simulation steps per rendered frame: at ``render_fps`` frames per second a rendering plays
@@ -58,7 +58,8 @@ class CrowdParallelEnv(ParallelEnv):
       2     yaw rate       rad/s [-2, 2] (counter-clockwise positive)
       ===== ============== ===== ============
 
-      Values outside are clipped; NaN, infinity or a wrong shape raise ``ValueError``.
+      Values outside are clipped, however large; NaN, infinity, a wrong shape or a dtype
+      other than integer or floating (strings, booleans) raise ``ValueError``.
     - Observation: ``Box(26)`` float32 (``observation="paper"``) or ``Box(28 + 5 k)``
       (``observation="extended"``, ``k = n_neighbours``); values are clipped to the bounds:
 
@@ -105,7 +106,8 @@ class CrowdParallelEnv(ParallelEnv):
     (s), ``partner_frame``, ``observation``, ``n_neighbours``, the reward weights above,
     ``terminate_on_collision``, ``render_mode`` and ``render_size`` (pixels); defaults in
     :data:`~recursive_crowd_env.config.DEFAULTS`. Unknown names and out-of-range values raise
-    ``ValueError``.
+    ``ValueError``; so does a ``reset`` seed other than None or an integer >= 0. ``step``,
+    ``state`` and ``render`` before the first ``reset`` raise :class:`ResetNeeded`.
 
     ## Rendering
     ``"rgb_array"``: ``render()`` returns the current frame (walkers with their trails, names,
@@ -133,6 +135,7 @@ class CrowdParallelEnv(ParallelEnv):
         n = self.scenario.n_agents()
         self.possible_agents = agent_names(n)
         self.agents: list[str] = []
+        self._has_reset = False
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._physics = CrowdPhysics()
         self._physics.pair_radius = self._pair_radius()
@@ -173,6 +176,7 @@ class CrowdParallelEnv(ParallelEnv):
 
     # -- episode ------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
+        seed = check_seed(seed)
         if seed is not None:
             self._np_random = np.random.default_rng(seed)
             self._np_random_seed = seed
@@ -184,6 +188,7 @@ class CrowdParallelEnv(ParallelEnv):
         self._physics.reset(layout.starts, layout.headings, velocities, layout.half_size)
         self._arange = np.arange(n)
         self.agents = list(self.possible_agents)
+        self._has_reset = True
         self.num_steps = 0
         self._starts = layout.starts.copy()
         self._goals = layout.goals.copy()
@@ -292,6 +297,8 @@ class CrowdParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]):
         # Everything is checked before anything moves, so a rejected step changes nothing.
+        if not self.agents:
+            require_reset(self._has_reset, "step")
         commands = self._parse_actions(actions)
         if not self.agents:
             return {}, {}, {}, {}, {}
@@ -352,6 +359,7 @@ class CrowdParallelEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
+        require_reset(self._has_reset, "state")
         ph = self._physics
         alive = ph.alive[:, None]
         block = np.concatenate([ph.positions, wrap_angle(ph.headings)[:, None], ph.velocities,
@@ -363,7 +371,8 @@ class CrowdParallelEnv(ParallelEnv):
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; pass render_mode=")
             return None
-        from .rendering import CrowdRenderer
+        require_reset(self._has_reset, "render")
+        from .rendering import CrowdRenderer, pace
 
         if self._renderer is None:
             self._renderer = CrowdRenderer(int(self.config["render_size"]))
@@ -377,20 +386,10 @@ class CrowdParallelEnv(ParallelEnv):
             goal_radius=self.goal_radius, trails=trails, names=self.possible_agents,
             time=self.num_steps * self.dt)
         if self.render_mode == "human":
-            self._pace()
+            self._frame_due = pace(self._frame_due, RENDER_EVERY * self.dt)
             self._renderer.show(frame)
             return None
         return frame
-
-    def _pace(self) -> None:
-        """Wait until the wall clock has caught up with the simulated time since the last frame,
-        so the window plays in real time."""
-        now = time.perf_counter()
-        period = RENDER_EVERY * self.dt
-        if self._frame_due is not None and now < self._frame_due:
-            time.sleep(self._frame_due - now)
-            now = self._frame_due
-        self._frame_due = now + period
 
     def close(self):
         if self._renderer is not None:

@@ -7,6 +7,7 @@ the paper's Figures 6 and 7) are drawn with matplotlib's Agg backend.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -128,6 +129,17 @@ class CrowdRenderer:
 
             plt.close(self._figure)
             self._figure = None
+
+
+def pace(due: float | None, period: float) -> float:
+    """Wait until the wall clock reaches ``due`` (None: no wait) and return when the next frame
+    is due, ``period`` seconds later: a window shown this way plays in real time, and a late
+    frame does not make the next ones hurry."""
+    now = time.perf_counter()
+    if due is not None and now < due:
+        time.sleep(due - now)
+        now = due
+    return now + period
 
 
 def save_paths_png(path, positions, active=None, goals=None, labels=None, predicted=None,

@@ -221,6 +221,7 @@ class ReferenceEnv(CrowdParallelEnv):
             [np.cos(layout.headings), np.sin(layout.headings)], axis=1)
         self._physics.reset(layout.starts, layout.headings, velocities, layout.half_size)
         self.agents = list(self.possible_agents)
+        self._has_reset = True
         self.num_steps = 0
         self._starts = layout.starts.copy()
         self._goals = layout.goals.copy()
