@@ -180,8 +180,12 @@ def _unsaved(exc: OSError, command: str) -> str:
     text = f"{what}: {exc.strerror or exc}"
     directories = held()
     if directories and command in ("run", "compare", "paper"):
-        text += (f"; the episodes saved before are kept: once it can write, finish with "
-                 f"{PROG} {command} --resume {directories[0]}")
+        top = directories[0]
+        if (top / "config.json").exists():
+            text += (f"; the episodes saved before are kept: once it can write, finish with "
+                     f"{PROG} {command} --resume {top}")
+        else:  # it failed before the run was set up: nothing to resume
+            text += "; nothing was played: once it can write, run the same command again"
     return text
 
 

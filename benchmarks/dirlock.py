@@ -37,8 +37,12 @@ class DirectoryLock:
             raise DirectoryInUse(f"{self.directory} is in use by another run (process "
                                  f"{holder}); wait for it to finish or choose another "
                                  "directory") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        except OSError:  # e.g. a full disk: the caller says so, and holds nothing
+            os.close(fd)
+            raise
         self._fd = fd
         return self
 

@@ -307,6 +307,11 @@ def test_resume_of_a_compare_sub_run_names_the_command_that_finishes_it(tmp_path
     _one_line_error(r)
     assert f"recursive-crowd-bench compare --resume {out}" in r.stderr
     assert "compare-run" not in r.stderr
+    config = json.loads((out / "config.json").read_text())
+    (out / "config.json").write_text(json.dumps({k: v for k, v in config.items() if k != "runs"}))
+    r = bench("compare", "--resume", out, check=False, timeout=120)
+    _one_line_error(r)
+    assert "config.json" in r.stderr and "'runs'" in r.stderr
 
 
 def test_a_policy_module_that_exits_at_import_is_a_bad_argument(tmp_path):
@@ -355,3 +360,20 @@ def test_a_full_disk_ends_with_one_line_and_resume_finishes(small_disk):
     (small_disk / "filler").unlink()
     bench("run", "--resume", out, "--no-plots", "--no-progress")
     assert sorted(e["index"] for e in lines(out / "episodes.jsonl")) == list(range(6))
+
+
+def test_a_disk_full_before_the_run_is_set_up_says_to_run_again(small_disk):
+    out = small_disk / "run"
+    # No room at all: the directory cannot be held, a bad --out like an unwritable one.
+    (small_disk / "filler").write_bytes(b"\0" * (1024 * 1024))
+    r = bench(*RUN, "--out", out, check=False)
+    _one_line_error(r)
+    assert "No space left on device" in r.stderr and str(out) in r.stderr
+    # One page left: the lock file fits, config.json does not; there is nothing to resume.
+    (small_disk / "filler").write_bytes(b"\0" * (1024 * 1024 - 4096))
+    r = bench(*RUN, "--out", out, check=False)
+    _one_line_error(r, status=1)
+    assert "No space left on device" in r.stderr and "run the same command again" in r.stderr
+    (small_disk / "filler").unlink()
+    bench(*RUN, "--out", out)
+    assert len(lines(out / "episodes.jsonl")) == 1
