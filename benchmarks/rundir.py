@@ -130,10 +130,11 @@ def spec_from_config(config: dict[str, Any], path: Path) -> RunSpec:
         value = config.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
             raise BenchmarkError(f"{path}: {key!r} is {value!r}, of the wrong type")
-    if config["seed"] < 0 or config["episodes"] < 1 or (config.get("max_cycles") or 1) < 1:
+    max_cycles = config.get("max_cycles")
+    if config["seed"] < 0 or config["episodes"] < 1 or (max_cycles is not None
+                                                         and max_cycles < 1):
         raise BenchmarkError(f"{path}: 'seed' must be >= 0, 'episodes' and 'max_cycles' >= 1; "
-                             f"got {config['seed']}, {config['episodes']}, "
-                             f"{config.get('max_cycles')}")
+                             f"got {config['seed']}, {config['episodes']}, {max_cycles}")
     return RunSpec.from_dict(config)
 
 

@@ -114,7 +114,7 @@ def check_run(spec: RunSpec) -> CheckedRun:
         raise BenchmarkError(f"--max-cycles must be a positive integer, got {spec.max_cycles}")
     try:
         env = parallel_env(**spec.env_kwargs())
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, OverflowError) as exc:
         raise BenchmarkError(one_line(exc)) from None
     agents = tuple(env.possible_agents)
     env.close()

@@ -291,7 +291,7 @@ def test_a_resume_with_an_incomplete_config_is_a_bad_argument(tmp_path):
         r = bench("run", "--resume", out, "--no-plots", check=False, timeout=120)
         _one_line_error(r)
         assert "config.json" in r.stderr and repr(key) in r.stderr
-    for key, value in (("seed", "zero"), ("episodes", [1]), ("seed", -1)):
+    for key, value in (("seed", "zero"), ("episodes", [1]), ("seed", -1), ("max_cycles", 0)):
         (out / "config.json").write_text(json.dumps({**config, key: value}))
         r = bench("run", "--resume", out, "--no-plots", check=False, timeout=120)
         _one_line_error(r)
