@@ -15,7 +15,9 @@ from .state_vector import wrap_angle
 
 
 class NeighbourInfo(TypedDict):
-    """A walker within the sensing radius, as ``info["neighbours"][name]`` describes it."""
+    """A walker within the sensing radius, as ``info["neighbours"][name]`` describes it: what
+    the observing walker could perceive of it. Its start, goal and preferred speed are its own
+    intentions and are not here (``state()`` holds the goals, for centralised critics)."""
 
     position: np.ndarray
     """(2,) world position, m."""
@@ -29,12 +31,6 @@ class NeighbourInfo(TypedDict):
     """(3,) (forward m/s, lateral m/s, yaw rate rad/s) in its own trunk frame."""
     joints: np.ndarray
     """(20,) joint angles of :data:`gait.JOINT_NAMES`, rad."""
-    start: np.ndarray
-    """(2,) its start, m."""
-    goal: np.ndarray
-    """(2,) its goal, m."""
-    preferred_speed: float
-    """Its preferred walking speed, m/s."""
     state_vector: np.ndarray
     """(26,) its paper state vector with the observing walker as its partner (trunk frame)."""
 
@@ -122,19 +118,18 @@ def walker_infos(*, names: list[str], agents: list[str], physics, trunk: np.ndar
     columns = [x.tolist() for x in (
         wrapped, ph.yaw_rates, preferred_speeds, distance_to_goal, goal_reached, collisions,
         perception.targets, perception.target_times)]
-    heading, yaw_rate, speed = columns[:3]
+    heading, yaw_rate = columns[:2]
     neighbours: list[dict[str, NeighbourInfo]] = [{} for _ in range(live.size)]
     if src.size:
         # The state vector of the neighbour with the walker as its partner.
         rows = block.take(dst, axis=0)
         vectors = np.concatenate([rows[:, 4:27], perception.seen], axis=1)
         at = (src if every else np.searchsorted(live, src)).tolist()
-        for row, k, (p, v, tv, q, s, g), x in zip(at, dst.tolist(), _row_slices(rows),
+        for row, k, (p, v, tv, q, _, _), x in zip(at, dst.tolist(), _row_slices(rows),
                                                   vectors, strict=True):
             neighbours[row][names[k]] = {
                 "position": p, "heading": heading[k], "velocity": v,
                 "yaw_rate": yaw_rate[k], "trunk_velocity": tv, "joints": q,
-                "start": s, "goal": g, "preferred_speed": speed[k],
                 "state_vector": x}
     if not every:
         order = live.tolist()

@@ -312,9 +312,6 @@ class ReferenceEnv(CrowdParallelEnv):
                     "yaw_rate": float(ph.yaw_rates[j]),
                     "trunk_velocity": self._trunk[j].copy(),
                     "joints": self._joints[j].copy(),
-                    "start": self._starts[j].copy(),
-                    "goal": self._goals[j].copy(),
-                    "preferred_speed": float(self._speeds[j]),
                     "state_vector": np.concatenate([own[j], partner_trunk(
                         ph.positions[j], ph.headings[j], ph.positions[i], ph.headings[i])]),
                 }
@@ -747,7 +744,7 @@ def test_mutating_infos_changes_nothing():
             info["position"] += 100.0
             for entry in info["neighbours"].values():
                 entry["state_vector"][:] = np.nan
-                entry["goal"] *= -1
+                entry["velocity"] *= -1
         out_a = a.step(actions)
         out_b = b.step(actions)
         assert_identical(out_a[:4], out_b[:4])
