@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from recursive_crowd_env.constants import DT
+from recursive_crowd_env.constants import COLLISION_DISTANCE, DT
 
 from .history import Window
 
@@ -46,6 +46,15 @@ def straight_lines(positions, velocities, horizon, dt=DT):
     (N, H, 2), the same numbers."""
     k = np.arange(1, horizon + 1)[:, None] * dt
     return np.asarray(positions, float)[:, None, :] + k * np.asarray(velocities, float)[:, None, :]
+
+
+def first_collision_times(own_path, other_paths, distance=COLLISION_DISTANCE, dt=DT):
+    """(N,) time (s) of the first frame at which ``own_path`` (H, 2) comes closer than
+    ``distance`` to each of ``other_paths`` (N, H, 2), or ``inf``."""
+    d = own_path - other_paths
+    close = np.hypot(d[..., 0], d[..., 1]) < distance
+    first = np.argmax(close, axis=-1)
+    return np.where(close.any(axis=-1), (first + 1) * dt, np.inf)
 
 
 class ConstantVelocityPredictor:

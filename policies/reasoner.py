@@ -174,6 +174,29 @@ class RecursiveReasoner:
         return Response(plan=plan, primitive=best, loglik=loglik, partner_path=partner_pos,
                         partner_primitive=partner_primitive, side=plan_side)
 
+    def recognised_plans(self, walker: View, other: View, partner_pos, partner_head,
+                         n: int | None = None):
+        """The plans of the ``n`` (default ``candidates``) primitives that best explain the
+        encounter of ``walker`` with ``other`` on its predicted path (positions ``partner_pos``
+        (H, 2), headings ``partner_head`` (H,)): a list of ``(primitive, plan, side)``, the
+        recognised one first, then by Viterbi score."""
+        from .primitives.kernels import emission_features
+
+        n = self.candidates if n is None else max(1, int(n))
+        x, mask, n_observed = self.sequence(walker, other, partner_pos, partner_head)
+        features = emission_features(self.library, x, mask)
+        found = self.scoring.recognise(self.library, features, start="uniform")
+        self.recognitions += 1
+        best = found.primitive
+        out = [(best, *self._plan(best, int(found.states[n_observed - 1])))]
+        if n > 1:
+            ranked = [m for m in np.argsort(-found.viterbi_scores, kind="stable")[:n].tolist()
+                      if m != best][:n - 1]
+            paths = self.scoring.viterbi_many(self.library, ranked, features, start="uniform")
+            out += [(m, *self._plan(m, int(states[n_observed - 1])))
+                    for m, (_, states) in zip(ranked, paths, strict=True)]
+        return out
+
     def _plan(self, m: int, state: int) -> tuple[np.ndarray, int]:
         """Trunk commands (H, 3) primitive ``m`` generates from node ``state`` on (read-only),
         and their side (see :meth:`_side`)."""

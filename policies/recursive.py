@@ -31,7 +31,14 @@ from recursive_crowd_env.state_vector import reference_line, wrap_angle
 from .base import BasePolicy, goal_velocity
 from .history import WorldMemory
 from .levels import MAX_LEVEL
-from .prediction import ConstantVelocityPredictor, integrate_plan, straight_line, straight_lines
+from .partners import CrowdPlanner, decide_all
+from .prediction import (
+    ConstantVelocityPredictor,
+    first_collision_times,
+    integrate_plan,
+    straight_line,
+    straight_lines,
+)
 from .reasoner import (
     RecursiveReasoner,
     Response,
@@ -53,15 +60,6 @@ def _crossing(angle: float) -> bool:
     """Whether two walkers whose directions to their goals are ``angle`` (rad) apart cross
     (30-150 deg), where the give-way rule and the crossing reconsider time apply."""
     return bool(np.deg2rad(30) < abs(angle) < np.deg2rad(150))
-
-
-def first_collision_times(own_path, other_paths, distance=COLLISION_DISTANCE, dt=DT):
-    """(N,) time (s) of the first frame at which ``own_path`` (H, 2) comes closer than
-    ``distance`` to each of ``other_paths`` (N, H, 2), or ``inf``."""
-    d = own_path - other_paths
-    close = np.hypot(d[..., 0], d[..., 1]) < distance
-    first = np.argmax(close, axis=-1)
-    return np.where(close.any(axis=-1), (first + 1) * dt, np.inf)
 
 
 def _path_summary(path, every=10):
@@ -112,7 +110,17 @@ class RecursiveLevelPolicy(BasePolicy):
             walker) whose velocity differs by more than this from straight at its goal at its
             preferred speed is modelled as keeping its maneuver (its level-0 prediction)
             rather than as deciding afresh at its level (None: always afresh, the paper's).
+        attention: ``"target"`` (the paper's): respond to one target, the walker with the
+            earliest predicted collision; ``"all"``: to every neighbour whose path comes
+            within ``clearance`` over the horizon, each predicted at level k-1 from its own
+            point of view, with one choice over every neighbour's path
+            (:mod:`policies.partners`).
+        rank_weight, progress_weight, side_weight, lookahead, detours: the cost terms, the
+            clearance lookahead and the detour candidates of ``attention="all"``
+            (:class:`policies.partners.CrowdPlanner`).
     """
+
+    ATTENTIONS = ("target", "all")
 
     def __init__(self, level: int = 1, library=None, window: int = 100, horizon: int = 150,
                  decision_period: int = 10, predictor: str = "constant_velocity",
@@ -122,8 +130,17 @@ class RecursiveLevelPolicy(BasePolicy):
                  candidates: int = 8, clearance: float = COLLISION_DISTANCE + 0.1,
                  give_way_rule: bool = True, give_way_patience: float = math.inf,
                  maneuver_deviation: float | None = 0.2,
-                 crossing_reconsider_time: float | None = 1.0):
+                 crossing_reconsider_time: float | None = 1.0, attention: str = "target",
+                 rank_weight: float = 0.1, progress_weight: float = 1.0,
+                 side_weight: float = 0.5, lookahead: int = 150, detours: bool = True):
         super().__init__()
+        if attention not in self.ATTENTIONS:
+            raise ValueError(f"attention must be one of {self.ATTENTIONS}, got {attention!r}")
+        self.attention = attention
+        self._planner_options = dict(candidates=candidates, rank_weight=rank_weight,
+                                     progress_weight=progress_weight, side_weight=side_weight,
+                                     lookahead=lookahead, clearance=clearance,
+                                     safety_distance=safety_distance, detours=detours)
         if isinstance(level, bool) or int(level) != level or not 0 <= level <= MAX_LEVEL:
             raise ValueError(f"level must be an integer in 0..{MAX_LEVEL}, got {level!r}")
         for name, value in (("window", window), ("horizon", horizon),
@@ -152,6 +169,7 @@ class RecursiveLevelPolicy(BasePolicy):
         self._library = library
         self._variance_floor = variance_floor
         self.reasoner: RecursiveReasoner | None = None
+        self.planner: CrowdPlanner | None = None
         self.reset(None)
 
     # -- set-up --------------------------------------------------------------------------
@@ -170,6 +188,8 @@ class RecursiveLevelPolicy(BasePolicy):
         if self.level > 0:
             if self.reasoner is None:
                 self.reasoner = self._make_reasoner()
+                if self.attention == "all":
+                    self.planner = CrowdPlanner(self.reasoner, **self._planner_options)
             self.reasoner.rng = self.rng
         self.memory = WorldMemory(self.window)
         self.plan: np.ndarray | None = None
@@ -180,6 +200,11 @@ class RecursiveLevelPolicy(BasePolicy):
         self.committed_until = -1
         self.acting_level = self.level
         self._raised_since: int | None = None
+        # attention="all": per partner, where this walker and it were when their encounter
+        # began, and the level each was last predicted at
+        self.pair_anchors: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.partner_levels: dict[str, int] = {}
+        self.waiting_since: int | None = None
 
     # -- acting --------------------------------------------------------------------------
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
@@ -308,6 +333,9 @@ class RecursiveLevelPolicy(BasePolicy):
         return best, best_time, dict(zip(names, paths, strict=True))
 
     def decide(self, info, step) -> None:
+        if self.attention == "all":
+            decide_all(self, info, step, SELF)
+            return
         target, t_hit, paths = self.select_target(info)
         if target is None and self.target is not None and step < self.committed_until \
                 and self.memory.visible(self.target):
