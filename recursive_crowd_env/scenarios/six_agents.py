@@ -10,11 +10,12 @@ from .base import DEFAULT_SPEEDS, Param, Scenario, make_layout, non_negative, sp
 class SixAgents(Scenario):
     """Six walkers (roles A-F) whose paths meet in pairs at different moments.
 
-    A and B walk east on two lanes 3 m apart; C and F walk west on the same lanes (C meets A,
-    F meets B head-on); D walks north and crosses A's lane after A has met C; E walks south and
-    crosses B's lane after B has met F. The lanes are farther apart than the sensing radius,
-    so each walker deals with one partner at a time, as in the paper's description of its
-    six robots. In the paper A and B estimate their targets' levels.
+    A and B walk east on two lanes ``lane_spacing`` apart (3 m); C and F walk west on the same
+    lanes (C meets A, F meets B head-on); D walks north and crosses A's lane after A has met C;
+    E walks south and crosses B's lane after B has met F. At 3 m the lanes are farther apart
+    than the sensing radius, so each walker deals with one partner at a time, as in the
+    paper's description of its six robots; closer lanes make the encounters overlap. In the
+    paper A and B estimate their targets' levels.
     """
 
     name = "six_agents"
@@ -22,6 +23,8 @@ class SixAgents(Scenario):
         "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
                              speed_range),
         "jitter": Param(0.15, "random offset of every start and lane, m", non_negative),
+        "lane_spacing": Param(3.0, "distance between A's and B's lanes, m",
+                              lambda v: None if float(v) >= 1.0 else "must be >= 1.0 m"),
     }
 
     def n_agents(self) -> int:
@@ -31,7 +34,7 @@ class SixAgents(Scenario):
         j = float(self.values["jitter"])
         speeds = rng.uniform(*self.values["speed_range"], size=6)
         e = rng.uniform(-j, j, size=(6, 2))
-        lane_a, lane_b = 0.0, 3.0
+        lane_a, lane_b = 0.0, float(self.values["lane_spacing"])
         starts = np.array([
             [-4.0, lane_a], [-4.5, lane_b],      # A, B east
             [3.5, lane_a], [4.0, -6.5],          # C west, D north
