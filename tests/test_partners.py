@@ -1,0 +1,72 @@
+"""attention="all": every neighbour that matters is a partner (policies.partners)."""
+
+import numpy as np
+import pytest
+
+import recursive_crowd_env
+from policies.partners import extend, fixed_plan, select_partners
+from policies.prediction import integrate_plan, straight_line
+from policies.recursive import RecursiveLevelPolicy
+from policies.registry import make_policy, parse_spec
+from policies.rollout import run_episode
+
+
+def test_attention_must_be_known():
+    with pytest.raises(ValueError, match="attention"):
+        RecursiveLevelPolicy(level=1, attention="some")
+
+
+def test_partners_are_the_neighbours_that_come_within_the_clearance_earliest_first():
+    own = straight_line([0.0, 0.0], [1.0, 0.0], 150)
+    paths = np.stack([
+        straight_line([3.0, 2.0], [0.0, 0.0], 150),     # 2 m off the path: not a partner
+        straight_line([3.0, 0.3], [-1.0, 0.0], 150),    # head-on, meets at 1.5 s
+        straight_line([1.0, 0.0], [0.5, 0.0], 150),     # ahead and slower: meets first
+    ])
+    found = select_partners(own, ["far", "head_on", "ahead"], paths, clearance=0.6)
+    assert [name for name, _ in found] == ["ahead", "head_on"]
+    assert found[0][1] < found[1][1]
+    assert select_partners(own, [], None, 0.6) == []
+
+
+def test_fixed_plans_turn_towards_the_goal_and_walk_at_the_speed():
+    plan = fixed_plan(heading=0.0, bearing=np.pi / 2, speed=1.0, horizon=300)
+    path, headings = integrate_plan(np.zeros(2), 0.0, plan)
+    assert headings[-1] == pytest.approx(np.pi / 2, abs=0.15)  # the yaw rate is clipped
+    assert path[-1, 1] > 1.5
+    stop = fixed_plan(heading=0.0, bearing=0.3, speed=0.0, horizon=50)
+    np.testing.assert_array_equal(integrate_plan(np.zeros(2), 0.0, stop)[0][-1], [0.0, 0.0])
+
+
+def test_extend_continues_a_path_at_its_last_velocity():
+    path = straight_line([0.0, 0.0], [1.0, 0.0], 10)
+    longer = extend(path[None], 5)[0]
+    np.testing.assert_allclose(longer, straight_line([0.0, 0.0], [1.0, 0.0], 15))
+
+
+def _episode(scenario, spec, seed, **kwargs):
+    env = recursive_crowd_env.parallel_env(scenario=scenario, **kwargs)
+    entries = parse_spec(spec, len(env.possible_agents))
+    policies = {a: make_policy(e) for a, e in zip(env.possible_agents, entries, strict=True)}
+    return run_episode(env, policies, seed=seed)
+
+
+def test_all_attention_keeps_the_paper_head_on_yield():
+    record = _episode("head_on", "level:1?attention=all,level:0", 0)
+    assert not record.collisions
+    decisions = [d for d in record.decisions["walker_0"] if d.get("target")]
+    assert decisions and all(d["partners"][0]["name"] == "walker_1" for d in decisions)
+
+
+def test_explanation_lists_every_partner_with_its_level_and_path():
+    record = _episode("circle", "level:2?attention=all", 0, max_cycles=500,
+                      scenario_kwargs={"n_agents": 6})
+    explained = [d for ds in record.decisions.values() for d in ds if d.get("partners")]
+    assert explained
+    assert max(len(d["partners"]) for d in explained) >= 2
+    for d in explained:
+        assert d["target"] == d["partners"][0]["name"]
+        for partner in d["partners"]:
+            assert partner["level"] in (0, 1)
+            assert len(partner["path"]) == 15 and len(partner["path"][0]) == 2
+            assert partner["responds_to"] is None or isinstance(partner["responds_to"], str)
