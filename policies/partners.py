@@ -236,13 +236,16 @@ class CrowdPlanner:
         cost = (self.rank_weight * ranks + self.progress_weight * (1.0 - np.minimum(progress, 1.0))
                 + self.side_weight * switches)
         clear = gaps >= self.clearance
-        # Clear of everyone if some candidate is; else at least out of contact; else the
-        # candidate that keeps farthest away.
         if not allow_waiting:
             cost = np.where(waiting, np.inf, cost)
-        apart = clear if clear.any() else gaps >= COLLISION_DISTANCE
-        apart &= np.isfinite(cost)
-        k = int(np.argmin(np.where(apart, cost, np.inf))) if apart.any() else int(np.argmax(gaps))
+        allowed = np.isfinite(cost)
+        # The cheapest candidate clear of everyone if some is, else the one that keeps
+        # farthest away (a candidate merely out of contact by its prediction touched others
+        # in crowds).
+        if (clear & allowed).any():
+            k = int(np.argmin(np.where(clear, cost, np.inf)))
+        else:
+            k = int(np.argmax(np.where(allowed, gaps, -np.inf)))
         m, plan, plan_side, source, _ = options[k]
         return CrowdChoice(plan=np.asarray(plan), side=int(plan_side), primitive=m,
                            source=source, partners=predicted, min_gap=float(gaps[k]),
@@ -357,6 +360,7 @@ def decide_all(policy, info: dict, step: int, me: str) -> None:
         "response": choice.source,
         "predicted_primitive": first.primitive,
         "predicted_path": _path_summary(first.path),
+        "n_partners": len(choice.partners),
         "partners": [{"name": p.name, "level": p.level, "primitive": p.primitive,
                       "responds_to": p.attends_to, "collision_time": round(p.collision_time, 3),
                       "path": _path_summary(p.path)} for p in choice.partners],
