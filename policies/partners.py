@@ -238,14 +238,11 @@ class CrowdPlanner:
         clear = gaps >= self.clearance
         if not allow_waiting:
             cost = np.where(waiting, np.inf, cost)
-        allowed = np.isfinite(cost)
-        # The cheapest candidate clear of everyone if some is, else the one that keeps
-        # farthest away (a candidate merely out of contact by its prediction touched others
-        # in crowds).
-        if (clear & allowed).any():
-            k = int(np.argmin(np.where(clear, cost, np.inf)))
-        else:
-            k = int(np.argmax(np.where(allowed, gaps, -np.inf)))
+        # The cheapest candidate clear of everyone if some is, else the cheapest out of
+        # contact, else the one that keeps farthest away.
+        apart = clear if clear.any() else gaps >= COLLISION_DISTANCE
+        apart &= np.isfinite(cost)
+        k = int(np.argmin(np.where(apart, cost, np.inf))) if apart.any() else int(np.argmax(gaps))
         m, plan, plan_side, source, _ = options[k]
         return CrowdChoice(plan=np.asarray(plan), side=int(plan_side), primitive=m,
                            source=source, partners=predicted, min_gap=float(gaps[k]),
