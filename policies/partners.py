@@ -289,6 +289,11 @@ def decide_all(policy, info: dict, step: int, me: str) -> None:
     paths = np.stack([straight[n] for n in names]) if names else None
     found = select_partners(own, names, paths, policy.planner.clearance)
     committed = policy.plan is not None and step < policy.committed_until
+    if not found and committed and policy.target is not None and \
+            memory.visible(policy.target):
+        # A committed maneuver keeps its partner in attention even once it has removed
+        # the predicted collision (as the single-target process does).
+        found = [(policy.target, np.inf)]
     if not found:
         if not committed:
             policy.target = None
