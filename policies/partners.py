@@ -12,7 +12,8 @@ another. With ``attention="all"`` a reference walker at level k:
    other neighbour by constant velocity;
 3. gathers candidate responses: for each partner, the primitives that best explain the
    encounter with it (the paper's eq. 2 sequence, one per partner, by Viterbi score), and
-   walking straight at the goal, slowing down and stopping;
+   walking straight at the goal, slowing down, stopping and detours to either side
+   (:data:`FIXED_RESPONSES`);
 4. chooses by one cost over every neighbour's predicted path: clearance to each neighbour is a
    hard constraint wherever some candidate meets it (else the candidate that keeps farthest
    away), then the recognition rank, the progress towards the goal and keeping the side of a
