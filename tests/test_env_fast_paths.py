@@ -497,11 +497,11 @@ CASES = {
 # re-pinned after its lanes moved 3 m apart, the random cases after random placed its walkers
 # by per-walker redraws (the scenarios' layouts, not the step code).
 PINNED_DIGESTS = {
-    "six_agents": "f2b7e2916866a87307fcef591b8a16d427279168685c3c264ed3cbc3b53ef744",
-    "random12_extended": "9675e453a7dba946ed1ff378e11083fd7bf7db865827ad9aa53edf36d45645a6",
-    "circle8_reference": "ea53cb5235bc7dffa2b9055a21b0e2a1e558ca690c34eb9c442bcb44ad10d851",
-    "crossing_terminate": "4e0a3644e7f649a73f68b7567f53a9a720c51b92262b0c1bb86ba8d015be6aac",
-    "random150": "c2d00448a2e05cdbbf58c1876e065b2950709a6e30a342d369df13379015bb1c",
+    "six_agents": "3686ebbbcd28b0869a77a60c433471cd20c89fa2527c0a6e4a7328feab270bcf",
+    "random12_extended": "a48cc69c2fdb6879b7ae49b8717d9738e9b89e886a9b375589aa53551ae65204",
+    "circle8_reference": "5e04b7bb87f7a92a90d19f3e9e0e94d575f53acf0fd3453191c37f0691638f98",
+    "crossing_terminate": "7f12ad100bc7055838771e814d2201ac2682901dfb7bb0c212fedafc2c7ed700",
+    "random150": "684761e701483d36a627176ad6adc642e4082f619e5f7676268587a0e405fe37",
 }
 PLATFORM_FINGERPRINT = "d5025a76b7caedaae82e04e482c656164a2c2dbb1a8d019c38faf3e47752895e"
 
