@@ -47,6 +47,35 @@ DEFAULT_GROUPS: tuple[tuple[str, str, dict[str, Any]], ...] = (
 )
 
 
+def group_key(scenario: str, spec: str, scenario_args: dict[str, Any]) -> str:
+    """A short name of a scenario group: ``head_on_1_0``, ``crossing``, ``circle_10``."""
+    entries = [split_entry(e)[0] for e in spec.split(",")]
+    parts = [scenario]
+    if all(e.startswith("level:") for e in entries) and len(entries) > 1:
+        parts += [e.split(":", 1)[1] for e in entries]
+    elif spec != "estimating":
+        parts.append("".join(c if c.isalnum() else "_" for c in spec)[:40])
+    if "n_agents" in scenario_args:
+        parts.append(str(scenario_args["n_agents"]))
+    return "_".join(parts)
+
+
+DEFAULT_GROUP_KEYS: tuple[str, ...] = tuple(group_key(*g) for g in DEFAULT_GROUPS)
+
+
+def default_groups(only: str | None) -> list[tuple[str, str, dict[str, Any]]]:
+    """The default groups named in ``only`` (comma-separated keys), or all of them; a
+    ``ValueError`` names an unknown key and the known ones."""
+    if not only:
+        return list(DEFAULT_GROUPS)
+    wanted = [k.strip() for k in only.split(",") if k.strip()]
+    unknown = [k for k in wanted if k not in DEFAULT_GROUP_KEYS]
+    if unknown or not wanted:
+        raise ValueError(f"--only: unknown group(s) {unknown}; choose from "
+                         f"{', '.join(DEFAULT_GROUP_KEYS)}")
+    return [g for g in DEFAULT_GROUPS if group_key(*g) in wanted]
+
+
 @dataclass(frozen=True)
 class Configuration:
     """One row of an ablation: its label and the SPEC it runs."""
@@ -55,10 +84,13 @@ class Configuration:
     spec: str
 
 
-def _reasons(name: str) -> bool:
-    """Whether the entry is a reference policy that reasons (level >= 1 or estimating)."""
+def reasons(name: str, paper: bool = False) -> bool:
+    """Whether the entry is a reference policy that reasons (level >= 1 or estimating); a
+    ``paper:`` entry counts only with ``paper``."""
     if name.startswith(PAPER_PREFIX):
-        return False
+        if not paper:
+            return False
+        name = name[len(PAPER_PREFIX):]
     if name.startswith("level:"):
         return name != "level:0"
     return name.startswith("estimating")
@@ -75,16 +107,21 @@ def _with_options(entry: str, options: dict[str, str]) -> str:
 
 def _paper(entry: str) -> str:
     name, options = split_entry(entry)
-    if not _reasons(name):
+    if not reasons(name):
         return entry
     base = "estimating" if name.startswith("estimating") else name
     return PAPER_PREFIX + base + entry.strip()[len(name):]
 
 
+def paper_spec(spec: str) -> str:
+    """``spec`` with every reference entry that reasons in its ``paper:`` form."""
+    return ",".join(_paper(e) for e in spec.split(","))
+
+
 def configurations(spec: str) -> list[Configuration]:
     """The rows of the ablation of ``spec`` (comma-separated entries, as ``--policies``)."""
     entries = [e.strip() for e in spec.split(",")]
-    reasoning = [e for e in entries if _reasons(split_entry(e)[0])]
+    reasoning = [e for e in entries if reasons(split_entry(e)[0])]
     if not reasoning:
         raise ValueError(f"SPEC {spec!r} has no reference entry that reasons (level:1..4 or "
                          "estimating); there is nothing to ablate")
@@ -96,5 +133,5 @@ def configurations(spec: str) -> list[Configuration]:
             continue
         changed = [_with_options(e, options) if e in applies else e for e in entries]
         rows.append(Configuration(f"-{addition}", ",".join(changed)))
-    rows.append(Configuration("paper", ",".join(_paper(e) for e in entries)))
+    rows.append(Configuration("paper", paper_spec(spec)))
     return rows

@@ -3,13 +3,15 @@
     recursive-crowd-bench run --scenario head_on --policies level:1,straight --episodes 20
     recursive-crowd-bench compare --scenario head_on --policies orca --policies social_force
     recursive-crowd-bench paper                      # section 5 of the paper, 20 episodes each
+    recursive-crowd-bench ablate --seed 1000003      # each addition to the paper switched off
     recursive-crowd-bench plot results/paper-...     # the plots again from saved results
     recursive-crowd-bench run --resume DIR           # finish an interrupted run
     recursive-crowd-bench perf [--quick] [--out DIR] # the speed targets, perf.json + perf.png
     recursive-crowd-bench realdata --data DIR        # predicting real pedestrians (ETH/UCY)
 
 Bad arguments end with one line on stderr and exit status 2 before any work; Ctrl-C keeps
-every finished episode and exits 130; a run with episodes lost to dead workers exits 1.
+every finished episode and exits 130; a run with episodes lost to dead workers exits 1; a run
+with an episode ended by a policy's exception exits 3 once everything is written.
 """
 
 from __future__ import annotations
@@ -29,6 +31,15 @@ from typing import Any  # noqa: E402
 from policies.argtypes import OneLineParser, positive_int  # noqa: E402
 
 from .commands import DEFAULT_EPISODES, PAPER_EPISODES, PROG  # noqa: E402
+from .seed_blocks import REPORTING_SEED, TUNING_SEED  # noqa: E402
+
+EPILOG = ("Exit status: 0 done; 1 episodes lost to dead workers (finish with --resume); 2 bad "
+          "arguments, before any work; 3 done, but some episode ended by a policy's exception "
+          "(counted in the 'error' column; tracebacks in episodes.jsonl); 130 interrupted.")
+SEED_HELP = (f"run seed (default {TUNING_SEED}); episode i uses SeedSequence(S, "
+             f"spawn_key=(i,)). Two blocks that share no episode: --seed {TUNING_SEED} is the "
+             f"tuning block, --seed {REPORTING_SEED} the reporting block (tune on the first, "
+             "report the second)")
 
 
 def _int(text: str) -> int:
@@ -52,14 +63,14 @@ def _scenario_arg(text: str) -> tuple[str, Any]:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog=PROG, description="Benchmark crowd policies on recursive_crowd_env: seeded "
-        "episodes, metrics with bootstrap 95 % intervals, the paper's experiments, plots.")
+        "episodes, metrics with 95 % intervals (Wilson for 0/1 rates, bootstrap for the "
+        "others), the paper's experiments, ablations, plots.", epilog=EPILOG)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
 
     def common(p, episodes_help: str):
         p.add_argument("--episodes", type=positive_int, default=None, metavar="N",
                        help=episodes_help)
-        p.add_argument("--seed", type=_int, default=None, metavar="S",
-                       help="run seed (default 0); episode i uses SeedSequence(S).spawn(N)[i]")
+        p.add_argument("--seed", type=_int, default=None, metavar="S", help=SEED_HELP)
         p.add_argument("--max-cycles", type=positive_int, default=None, metavar="M",
                        help="episode time limit in steps of 0.01 s (default: the "
                             "environment's, 2000)")
@@ -89,7 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     spec_help = ("comma-separated policies, one per agent in agent order or one for all: "
                  "straight, level:K (0-4), estimating, estimating:bayes, social_force, orca, "
-                 "learned:PATH, module:callable")
+                 "learned:PATH, module:callable; paper:level:K and paper:estimating are the "
+                 "method as the paper publishes it; any entry takes options, "
+                 "NAME?key=value&key=value (e.g. 'level:2?candidates=1&commitment=0')")
     run = sub.add_parser("run", help="one scenario, one SPEC, N seeded episodes",
                          description="Play N seeded episodes of one scenario with one "
                          "assignment of policies and summarise them.")
@@ -122,6 +135,24 @@ def build_parser() -> argparse.ArgumentParser:
     common(paper, f"episodes per run (default {PAPER_EPISODES}: 33 runs, about 5 minutes on 2 "
                   "cores; 50 or 100 for the full figures)")
 
+    from .ablation import DEFAULT_GROUP_KEYS
+
+    ablate = sub.add_parser("ablate", help="each addition to the paper switched off alone",
+                            description="Run the default reference agents, the default with "
+                            "each of this project's additions to the paper switched off alone, "
+                            "and the paper's method (paper: entries), on the same seeds; one "
+                            "table (ablation.md, ablation.json), a column group per scene.",
+                            epilog=EPILOG)
+    ablate.add_argument("--scenario", metavar="NAME", default=None,
+                        help="ablate one scene (default: the groups of --only)")
+    scenario_args(ablate)
+    ablate.add_argument("--policies", metavar="SPEC", default=None,
+                        help="the default SPEC of --scenario (default: estimating); " + spec_help)
+    ablate.add_argument("--only", default=None, metavar="GROUPS",
+                        help="comma-separated subset of the default groups: "
+                             f"{', '.join(DEFAULT_GROUP_KEYS)} (default: all)")
+    common(ablate, f"episodes per configuration and group (default {DEFAULT_EPISODES})")
+
     plot = sub.add_parser("plot", help="the plots again from saved results",
                           description="Redraw the plots of a run, compare or paper directory.")
     plot.add_argument("directory", type=Path, metavar="DIR")
@@ -149,6 +180,8 @@ def build_parser() -> argparse.ArgumentParser:
         realdata.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     else:
         realdata_module.add_arguments(realdata)
+    for command in (run, compare, paper):
+        command.epilog = EPILOG
     return parser
 
 
@@ -182,8 +215,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .realdata import run as run_realdata
 
             return run_realdata(args)
-        return {"run": commands.run, "compare": commands.compare,
-                "paper": commands.paper}[args.command](args, argv)
+        return {"run": commands.run, "compare": commands.compare, "paper": commands.paper,
+                "ablate": commands.ablate}[args.command](args, argv)
     except BenchmarkError as exc:
         fail(str(exc))
     except BrokenPipeError:  # e.g. piped into head: the reader has what it wanted

@@ -1,4 +1,5 @@
-"""The commands of ``recursive-crowd-bench`` that play episodes (run, compare, paper) and plot.
+"""The commands of ``recursive-crowd-bench`` that play episodes (run, compare, paper, ablate)
+and plot.
 
 Each takes the parsed arguments and returns the exit status; a bad argument raises
 :class:`~benchmarks.runspec.BenchmarkError`, which the CLI prints as one line with status 2.
@@ -87,16 +88,22 @@ def _execute(args, states, command: str, top: Path) -> int:
     return sum(len(s.lost) for s in states)
 
 
+EXIT_LOST = 1
+EXIT_FAILED_EPISODES = 3
+
+
 def _finish(lost: int, states, command: str, top: Path) -> int:
+    """The exit status once everything is written: 1 if episodes were lost to dead workers
+    (resume to finish), else 3 if any episode ended by a policy's exception, else 0."""
     errors = sum(len(s.summary["errors"]) for s in states)
     if errors:
-        sys.stderr.write(f"{PROG}: warning: {errors} episode(s) ended by an exception; "
-                         "tracebacks are in episodes.jsonl (see 'error' in the summary)\n")
+        sys.stderr.write(f"{PROG}: {errors} episode(s) ended by an exception; tracebacks are "
+                         "in episodes.jsonl (see 'error' in the summary)\n")
     if lost:
         sys.stderr.write(f"{PROG}: {lost} episode(s) were not saved (dead workers); finish "
                          f"with: {PROG} {command} --resume {top}\n")
-        return 1
-    return 0
+        return EXIT_LOST
+    return EXIT_FAILED_EPISODES if errors else 0
 
 
 # -- run ----------------------------------------------------------------------------------------
@@ -264,6 +271,77 @@ def paper(args, argv) -> int:
     return _finish(lost, states, "paper", out)
 
 
+# -- ablate -------------------------------------------------------------------------------------
+
+def ablate(args, argv) -> int:
+    """``ablate``: the default reference agents, each addition off, and the paper's method."""
+    from .ablation import configurations, default_groups, group_key
+    from .ablation_report import reasoning_latency, report
+    from .provenance import run_provenance, write_json
+    from .rundir import check_fresh, prepare, read_json, run_config
+    from .runspec import RunSpec, check_run
+
+    _check_backend(args)
+    if args.resume:
+        config = _resume_config(args, "ablate")
+        out = args.resume
+        if args.episodes is not None:
+            config = {**config, "episodes": args.episodes}
+        states = {}
+        for group in config["groups"]:
+            for row in group["rows"]:
+                sub = read_json(out / row["run"] / "config.json")
+                spec = RunSpec.from_dict({**sub, "episodes": config["episodes"]})
+                states[row["run"]] = prepare(check_run(spec), out / row["run"],
+                                             config={**sub, "episodes": config["episodes"]},
+                                             resume=True)
+        write_json(out / "config.json", config)
+    else:
+        if args.policies and not args.scenario:
+            raise BenchmarkError("ablate --policies needs --scenario NAME")
+        if args.scenario and args.only:
+            raise BenchmarkError("ablate takes --scenario or --only, not both")
+        try:
+            groups = [(args.scenario, args.policies or "estimating", dict(args.scenario_arg))] \
+                if args.scenario else default_groups(args.only)
+            rows = [configurations(policies) for _, policies, _ in groups]
+        except ValueError as exc:
+            raise BenchmarkError(str(exc)) from None
+        episodes, seed = args.episodes or DEFAULT_EPISODES, args.seed or 0
+        out = args.out or _default_out("ablate")
+        check_fresh(out)
+        prov = run_provenance([PROG, *argv])
+        planned, described = [], []
+        for (scenario, policies, scenario_args), confs in zip(groups, rows, strict=True):
+            key = group_key(scenario, policies, scenario_args)
+            entry = {"key": key, "scenario": scenario, "policies": policies,
+                     "scenario_args": scenario_args, "rows": []}
+            for k, conf in enumerate(confs):
+                spec = RunSpec(scenario=scenario, policies=conf.spec, episodes=episodes,
+                               seed=seed, scenario_args=dict(scenario_args),
+                               max_cycles=args.max_cycles, label=f"{key} · {conf.label}")
+                rel = f"runs/{_slug(key)}/{k:02d}-{_slug(conf.label)}"
+                planned.append((rel, check_run(spec)))
+                entry["rows"].append({"label": conf.label, "spec": conf.spec, "run": rel})
+            described.append(entry)
+        states = {rel: prepare(checked, out / rel,
+                               config=run_config(checked, prov, command="ablate-run"))
+                  for rel, checked in planned}
+        config = {"command": "ablate", "groups": described, "episodes": episodes, "seed": seed,
+                  "max_cycles": args.max_cycles, **prov}
+        write_json(out / "config.json", config)
+    lost = _execute(args, list(states.values()), "ablate", out)
+    groups_done = [{**g, "rows": [{**row, "summary": states[row["run"]].summary,
+                                   "latency": reasoning_latency(states[row["run"]].episodes)}
+                                  for row in g["rows"]]} for g in config["groups"]]
+    text, data = report(groups_done, config["episodes"], config["seed"])
+    (out / "ablation.md").write_text(text + "\n")
+    write_json(out / "ablation.json", data)
+    print(text.split("\n## Configurations")[0].rstrip())
+    print(f"\nresults: {out}")
+    return _finish(lost, list(states.values()), "ablate", out)
+
+
 # -- plot ---------------------------------------------------------------------------------------
 
 def plot(args) -> int:
@@ -289,6 +367,8 @@ def plot_directory(directory: Path, n_episodes: int = 2) -> list[Path]:
 
     directory = Path(directory)
     command = read_json(directory / "config.json").get("command")
+    if command == "ablate":
+        return []  # an ablation is its table; each run under runs/ can be plotted alone
     if command == "compare":
         return plot_compare(directory, n_episodes)
     if command == "paper":

@@ -1,9 +1,11 @@
-"""Benchmark metrics: per-episode numbers from an ``EpisodeRecord`` and their bootstrap summaries.
+"""Benchmark metrics: per-episode numbers from an ``EpisodeRecord`` and their summaries.
 
 ``episode_metrics`` turns one recorded episode into a flat dict; ``aggregate`` summarises many
-episodes as means with seeded percentile-bootstrap 95 % intervals; ``format_table`` prints
-summaries as a markdown table. Everything ``aggregate`` returns is JSON-serialisable (missing
-values are ``None``, never NaN).
+episodes as means with 95 % intervals (Wilson score for the metrics that are 0 or 1 per
+episode, :data:`BINARY_METRICS`; the seeded percentile bootstrap for the others, whose
+per-episode values are fractions, counts or lengths; :mod:`benchmarks.intervals`);
+``format_table`` prints summaries as a markdown table. Everything ``aggregate`` returns is
+JSON-serialisable (missing values are ``None``, never NaN).
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-# Scalar per-episode metrics that ``aggregate`` summarises as mean and bootstrap CI.
+from .intervals import binary_summary, bootstrap_summary
+
+# Scalar per-episode metrics that ``aggregate`` summarises as mean and 95 % interval.
 SCALAR_METRICS: tuple[str, ...] = (
     "collision",
     "collisions_per_agent",
@@ -28,6 +32,15 @@ SCALAR_METRICS: tuple[str, ...] = (
     "level_estimation_unscored",
     "error",
 )
+
+# The scalar metrics that are, by definition, 0 or 1 in each episode (did it collide, did it
+# fail): Wilson intervals. Success and timeout are fractions of walkers, so not among them.
+BINARY_METRICS: tuple[str, ...] = ("collision", "error")
+
+
+def interval_kind(metric: str) -> str:
+    """``"wilson"`` or ``"bootstrap"``: the interval :func:`aggregate` gives ``metric``."""
+    return "wilson" if metric in BINARY_METRICS else "bootstrap"
 
 METRIC_DEFINITIONS: dict[str, str] = {
     "collision": "Fraction of episodes with at least one collision between walkers (0-1).",
@@ -240,14 +253,17 @@ def aggregate(per_episode: Sequence[dict[str, Any]], seed: int = 0,
               n_boot: int = 1000) -> dict[str, Any]:
     """Summarise ``episode_metrics`` dicts over episodes.
 
-    Every scalar metric becomes ``{"mean", "ci95": [lo, hi], "n"}`` (percentile bootstrap over
-    episodes, ignoring episodes without a value; ``None`` if none has one). Level estimates are
-    pooled over episodes (the bootstrap resamples whole episodes); latencies are pooled over all
-    decisions of a policy.
+    Every scalar metric becomes ``{"mean", "ci95": [lo, hi], "n", "interval"}``, ignoring
+    episodes without a value (``None`` if none has one): ``interval`` is ``"wilson"`` for
+    :data:`BINARY_METRICS`, ``"bootstrap"`` (percentile, over episodes) for the others. Level
+    estimates are pooled over episodes (the bootstrap resamples whole episodes); latencies are
+    pooled over all decisions of a policy.
     """
     out: dict[str, Any] = {"n_episodes": len(per_episode)}
     for name in SCALAR_METRICS:
-        out[name] = bootstrap_summary([ep.get(name) for ep in per_episode], seed, n_boot)
+        values = [ep.get(name) for ep in per_episode]
+        out[name] = binary_summary(values) if name in BINARY_METRICS \
+            else bootstrap_summary(values, seed, n_boot)
 
     correct, total, pooled = [], [], []
     for ep in per_episode:
@@ -288,24 +304,6 @@ def aggregate(per_episode: Sequence[dict[str, Any]], seed: int = 0,
     return out
 
 
-def _values(values) -> np.ndarray:
-    v = np.array([np.nan if x is None else float(x) for x in values], dtype=float)
-    return v[np.isfinite(v)]
-
-
-def bootstrap_summary(values, seed: int, n_boot: int) -> dict[str, Any] | None:
-    """Mean, 95 % percentile-bootstrap interval and count of the finite ``values`` (None if
-    there are none), seeded."""
-    v = _values(values)
-    if v.size == 0:
-        return None
-    # A fresh generator per metric keeps each CI independent of which other metrics exist.
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, v.size, size=(n_boot, v.size))].mean(axis=1)
-    lo, hi = np.percentile(means, [2.5, 97.5])
-    return {"mean": float(v.mean()), "ci95": [float(lo), float(hi)], "n": int(v.size)}
-
-
 def _ratio_summary(numerators, denominators, seed: int, n_boot: int) -> dict[str, Any] | None:
     num = np.asarray(numerators, dtype=float)
     den = np.asarray(denominators, dtype=float)
@@ -316,7 +314,7 @@ def _ratio_summary(numerators, denominators, seed: int, n_boot: int) -> dict[str
     ratios = num[idx].sum(axis=1) / den[idx].sum(axis=1)
     lo, hi = np.percentile(ratios, [2.5, 97.5])
     return {"mean": float(num.sum() / den.sum()), "ci95": [float(lo), float(hi)],
-            "n": int(den.sum()), "n_episodes": int(den.size)}
+            "n": int(den.sum()), "n_episodes": int(den.size), "interval": "bootstrap"}
 
 
 def _confusion(pairs: list[tuple[int, int]]) -> dict[str, Any]:

@@ -25,6 +25,7 @@ from typing import Any
 
 from policies.registry import MAX_LEVEL
 
+from .ablation import paper_spec
 from .runspec import BenchmarkError, RunSpec
 
 GROUPS: tuple[str, ...] = ("cases", "levels", "figure7", "estimation", "six")
@@ -49,6 +50,15 @@ class Experiment:
 
     def run_key(self) -> str:
         return run_key(self.scenario, self.policies, self.scenario_args)
+
+    @property
+    def paper_policies(self) -> str:
+        """The SPEC with every reasoning walker as the paper publishes it (``paper:``)."""
+        return paper_spec(self.policies)
+
+    def paper_run_key(self) -> str:
+        """The run of :attr:`paper_policies` (the same run when nothing reasons)."""
+        return run_key(self.scenario, self.paper_policies, self.scenario_args)
 
 
 def run_key(scenario: str, policies: str, scenario_args: dict[str, Any]) -> str:
@@ -252,13 +262,16 @@ def parse_groups(text: str | None) -> list[str]:
 
 def plan(episodes: int, seed: int = 0, max_cycles: int | None = None,
          groups: Sequence[str] = GROUPS) -> Plan:
-    """The experiments of ``groups`` and the distinct runs they need (shared runs run once)."""
+    """The experiments of ``groups`` and the distinct runs they need (shared runs run once):
+    each experiment as this project's reference agents play it, and as the paper's method
+    (``paper:`` entries) does."""
     chosen = [e for e in experiments() if e.group in groups]
     runs: dict[str, RunSpec] = {}
     for e in chosen:
-        key = e.run_key()
-        if key not in runs:
-            runs[key] = RunSpec(scenario=e.scenario, policies=e.policies, episodes=episodes,
-                                seed=seed, scenario_args=dict(e.scenario_args),
-                                max_cycles=max_cycles, label=f"{e.section}: {e.title}")
+        for key, policies, tag in ((e.run_key(), e.policies, ""),
+                                   (e.paper_run_key(), e.paper_policies, " (paper: entries)")):
+            if key not in runs:
+                runs[key] = RunSpec(scenario=e.scenario, policies=policies, episodes=episodes,
+                                    seed=seed, scenario_args=dict(e.scenario_args),
+                                    max_cycles=max_cycles, label=f"{e.section}: {e.title}{tag}")
     return Plan(chosen, runs, episodes, seed, max_cycles)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from .ablation import paper_spec
 from .metrics import METRIC_DEFINITIONS
 from .paper import (
     LEVELS,
@@ -15,7 +16,7 @@ from .paper import (
     run_key,
     spec_level_expectation,
 )
-from .summary import SUMMARY_METRICS
+from .summary import SUMMARY_METRICS, interval_note, seed_text
 from .yielding import SEQUENCE_DEFINITION, YIELD_DEFINITION
 
 
@@ -83,62 +84,54 @@ def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[
         by_group.setdefault(e.group, []).append(e)
     lines = ["# The paper's section 5, measured",
              "",
-             f"{plan.episodes} seeded episodes per run (seed {plan.seed}); rates are means over "
-             "episodes with 95 % bootstrap intervals. Walkers A, B, ... are walker_0, "
-             "walker_1, ...; the paper ran each situation once, so its outcome is one event "
-             "beside our rate.", ""]
+             f"{plan.episodes} seeded episodes per run, {seed_text(plan.seed)}; rates are means "
+             "over episodes with 95 % intervals (Wilson for collision, bootstrap for the "
+             "others). Walkers A, B, ... are walker_0, walker_1, ...; the paper ran each "
+             "situation once, so its outcome is one event beside our rate. Each experiment "
+             "runs twice: with this project's reference agents (the default) and with the "
+             "method as the paper publishes it (`paper:` entries, docs/method.md), on the same "
+             "seeds.", ""]
     data: dict[str, Any] = {"episodes": plan.episodes, "seed": plan.seed,
                             "max_cycles": plan.max_cycles, "experiments": []}
 
     def summary_of(e: Experiment):
         return summaries.get(e.run_key())
 
+    def paper_summary_of(e: Experiment):
+        return summaries.get(e.paper_run_key())
+
     for e in plan.experiments:
-        s = summary_of(e)
         data["experiments"].append({
             "key": e.key, "group": e.group, "section": e.section, "title": e.title,
             "run": f"runs/{e.run_key()}", "scenario": e.scenario,
             "scenario_args": e.scenario_args, "policies": e.policies, "paper": e.paper,
-            "spec": e.spec,
-            "measured": None if s is None else {
-                "collision": _stat(s, "collision"),
-                "collision_avoidance": _avoidance(_stat(s, "collision")),
-                "success": _stat(s, "success"),
-                "level_estimation_accuracy": _stat(s, "level_estimation_accuracy"),
-                "yielded": {a: row["yielded"] for a, row in s["per_agent"].items()},
-                "maneuvers": {a: row["maneuvers"] for a, row in s["per_agent"].items()},
-                "yield_patterns": s["yield_pattern_collisions"],
-                "errors": len(s["errors"]),
-            }})
+            "spec": e.spec, "measured": _measured(summary_of(e)),
+            "paper_run": f"runs/{e.paper_run_key()}", "paper_policies": e.paper_policies,
+            "measured_paper": _measured(paper_summary_of(e))})
 
     if "cases" in by_group:
         lines += ["## 5.1 Interaction synthesis (Figures 5 and 6)", "",
                   "| case | policies | collision | who yielded (share of episodes) | paper |",
                   "|---|---|---|---|---|"]
         for e in by_group["cases"]:
-            s = summary_of(e)
-            lines.append(f"| {e.section}: {e.title} | `{e.policies}` | "
-                         f"{_pct(_stat(s, 'collision'))} | {_patterns(s)} | "
-                         f"{_paper_outcome(e.paper)} |")
+            for policies, s in ((e.policies, summary_of(e)),
+                                (e.paper_policies, paper_summary_of(e))):
+                lines.append(f"| {e.section}: {e.title} | `{policies}` | "
+                             f"{_pct(_stat(s, 'collision'))} | {_patterns(s)} | "
+                             f"{_paper_outcome(e.paper)} |")
         lines.append("")
 
     if "levels" in by_group:
         table = level_table(plan, summaries)
-        data["level_table"] = table
-        lines += ["## 5.2 Level table, head-on (Table 1)", "",
-                  "Measured collision rate, and how often A and B yielded, per pair of levels "
-                  "(rows: A's level, columns: B's level):", "",
-                  "| A \\ B | " + " | ".join(str(b) for b in LEVELS) + " |",
-                  "|---|" + "---|" * len(LEVELS)]
-        for a in LEVELS:
-            cells = []
-            for b in LEVELS:
-                c, ya, yb = (table[k][a][b] for k in ("collision", "yield_A", "yield_B"))
-                cells.append("-" if c is None else
-                             f"{c:.0%} (A {ya:.0%}, B {yb:.0%})" if ya is not None
-                             else f"{c:.0%}")
-            lines.append(f"| **{a}** | " + " | ".join(cells) + " |")
-        lines += ["", "The paper (Figure 7 for (0,0), (1,0), (1,1), (2,1); the odd/even rule "
+        paper_table = level_table(plan, summaries, paper=True)
+        data["level_table"], data["level_table_paper"] = table, paper_table
+        lines += ["## 5.2 Level table, head-on (Table 1)", ""]
+        for heading, t in (("the reference agents (default)", table),
+                           ("the paper's method (`paper:level:K` entries)", paper_table)):
+            lines += [f"Measured collision rate, and how often A and B yielded, per pair of "
+                      f"levels (rows: A's level, columns: B's level), {heading}:", ""]
+            lines += _level_rows(t) + [""]
+        lines += ["The paper (Figure 7 for (0,0), (1,0), (1,1), (2,1); the odd/even rule "
                   "of Table 1 elsewhere), and the spec's prototype collision rate where "
                   "docs/method.md gives one:", "",
                   "| A \\ B | " + " | ".join(str(b) for b in LEVELS) + " |",
@@ -162,27 +155,28 @@ def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[
         lines += ["## 5.2 The four pairs of Figure 7", "",
                   "Maneuvers before the closest approach, counted over episodes as "
                   "straight/left/right/slow.", "",
-                  "| pair | collision | A maneuvers | B maneuvers | paper | spec |",
-                  "|---|---|---|---|---|---|"]
+                  "| pair | agents | collision | A maneuvers | B maneuvers | paper | spec |",
+                  "|---|---|---|---|---|---|---|"]
         for e in by_group["figure7"]:
-            s = summary_of(e)
             spec = e.spec["text"] if e.spec else "-"
             if e.spec and e.spec.get("prototype_collision") is not None:
                 spec = f"prototype {e.spec['prototype_collision']:.0%} collisions; " + spec
-            lines.append(f"| {e.title} | {_pct(_stat(s, 'collision'))} | "
-                         f"{_maneuvers(s, 'walker_0')} | {_maneuvers(s, 'walker_1')} | "
-                         f"{_paper_outcome(e.paper)} | {spec} |")
+            for agents, s in (("default", summary_of(e)), ("`paper:`", paper_summary_of(e))):
+                lines.append(f"| {e.title} | {agents} | {_pct(_stat(s, 'collision'))} | "
+                             f"{_maneuvers(s, 'walker_0')} | {_maneuvers(s, 'walker_1')} | "
+                             f"{_paper_outcome(e.paper)} | {spec} |")
         lines.append("")
 
     if "estimation" in by_group:
         lines += ["## 5.3 Two estimating walkers head-on (Figure 8)", "",
                   f"Paper: {_paper_outcome(PAPER_ESTIMATION)} ({PAPER_ESTIMATION['source']}).",
-                  "", "| encounter | collision | estimation accuracy | who yielded (share, "
-                  "collisions) |", "|---|---|---|---|"]
+                  "", "| encounter | agents | collision | estimation accuracy | who yielded "
+                  "(share, collisions) |", "|---|---|---|---|---|"]
         for e in by_group["estimation"]:
-            s = summary_of(e)
-            lines.append(f"| {e.title} | {_pct(_stat(s, 'collision'))} | "
-                         f"{_pct(_stat(s, 'level_estimation_accuracy'))} | {_patterns(s)} |")
+            for agents, s in (("default", summary_of(e)), ("`paper:`", paper_summary_of(e))):
+                lines.append(f"| {e.title} | {agents} | {_pct(_stat(s, 'collision'))} | "
+                             f"{_pct(_stat(s, 'level_estimation_accuracy'))} | "
+                             f"{_patterns(s)} |")
         notes = [e.spec["text"] for e in by_group["estimation"] if e.spec]
         lines += [""] + [f"Note: {n}." for n in notes] + [""]
 
@@ -191,17 +185,18 @@ def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[
                   "| case | policies | collision avoidance | success | estimation accuracy | "
                   "A / B maneuvers | paper |", "|---|---|---|---|---|---|---|"]
         for e in by_group["six"]:
-            s = summary_of(e)
             paper = _paper_outcome(e.paper)
             if "estimation_accuracy" in e.paper:
                 paper += (f" (avoidance {e.paper['collision_avoidance_rate']:.2f}, "
                           f"estimation {e.paper['estimation_accuracy']:.2f})")
-            lines.append(f"| {e.section}: {e.title} | `{e.policies}` | "
-                         f"{_pct(_avoidance(_stat(s, 'collision')))} | "
-                         f"{_pct(_stat(s, 'success'))} | "
-                         f"{_pct(_stat(s, 'level_estimation_accuracy'))} | "
-                         f"{_maneuvers(s, 'walker_0')} / {_maneuvers(s, 'walker_1')} | "
-                         f"{paper} |")
+            for policies, s in ((e.policies, summary_of(e)),
+                                (e.paper_policies, paper_summary_of(e))):
+                lines.append(f"| {e.section}: {e.title} | `{policies}` | "
+                             f"{_pct(_avoidance(_stat(s, 'collision')))} | "
+                             f"{_pct(_stat(s, 'success'))} | "
+                             f"{_pct(_stat(s, 'level_estimation_accuracy'))} | "
+                             f"{_maneuvers(s, 'walker_0')} / {_maneuvers(s, 'walker_1')} | "
+                             f"{paper} |")
         lines.append("")
 
     errors = {k: len(s["errors"]) for k, s in summaries.items() if s and s["errors"]}
@@ -214,13 +209,46 @@ def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[
               "collision), the paper's 'rate of the collision avoidance'."]
     lines += [f"- **{name}**: {METRIC_DEFINITIONS[name]}" for name in SUMMARY_METRICS
               if name in METRIC_DEFINITIONS]
-    lines += ["", "Each run's directory under runs/ holds its config.json, episodes.jsonl, "
+    lines += ["", interval_note(("collision", "success", "level_estimation_accuracy")),
+              "", "Each run's directory under runs/ holds its config.json, episodes.jsonl, "
               "summary.json and summary.md."]
     return "\n".join(lines), data
 
 
-def level_table(plan: Plan, summaries: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """5 x 5 lists (None where not run) of collision and yield rates, and the paper's rule."""
+def _measured(s: dict[str, Any] | None) -> dict[str, Any] | None:
+    if s is None:
+        return None
+    return {
+        "collision": _stat(s, "collision"),
+        "collision_avoidance": _avoidance(_stat(s, "collision")),
+        "success": _stat(s, "success"),
+        "error": _stat(s, "error"),
+        "level_estimation_accuracy": _stat(s, "level_estimation_accuracy"),
+        "yielded": {a: row["yielded"] for a, row in s["per_agent"].items()},
+        "maneuvers": {a: row["maneuvers"] for a, row in s["per_agent"].items()},
+        "yield_patterns": s["yield_pattern_collisions"],
+        "errors": len(s["errors"]),
+    }
+
+
+def _level_rows(table: dict[str, Any]) -> list[str]:
+    lines = ["| A \\ B | " + " | ".join(str(b) for b in LEVELS) + " |",
+             "|---|" + "---|" * len(LEVELS)]
+    for a in LEVELS:
+        cells = []
+        for b in LEVELS:
+            c, ya, yb = (table[k][a][b] for k in ("collision", "yield_A", "yield_B"))
+            cells.append("-" if c is None else
+                         f"{c:.0%} (A {ya:.0%}, B {yb:.0%})" if ya is not None
+                         else f"{c:.0%}")
+        lines.append(f"| **{a}** | " + " | ".join(cells) + " |")
+    return lines
+
+
+def level_table(plan: Plan, summaries: dict[str, dict[str, Any]],
+                paper: bool = False) -> dict[str, Any]:
+    """5 x 5 lists (None where not run) of collision and yield rates, and the paper's rule;
+    with ``paper``, of the ``paper:level:K`` runs."""
     n = len(LEVELS)
     table: dict[str, Any] = {k: [[None] * n for _ in range(n)]
                              for k in ("collision", "yield_A", "yield_B")}
@@ -228,7 +256,8 @@ def level_table(plan: Plan, summaries: dict[str, dict[str, Any]]) -> dict[str, A
                                 for a in LEVELS]
     for a in LEVELS:
         for b in LEVELS:
-            s = summaries.get(run_key("head_on", f"level:{a},level:{b}", {}))
+            policies = f"level:{a},level:{b}"
+            s = summaries.get(run_key("head_on", paper_spec(policies) if paper else policies, {}))
             if s is None:
                 continue
             c = _stat(s, "collision")

@@ -13,56 +13,84 @@ from typing import Any
 
 import numpy as np
 
+from .intervals import binary_summary
 from .metrics import (
+    BINARY_METRICS,
     METRIC_DEFINITIONS,
     SCALAR_METRICS,
     aggregate,
-    bootstrap_summary,
     format_table,
+    interval_kind,
 )
 from .runspec import RunSpec
+from .seed_blocks import block_of
 from .yielding import SEQUENCE_DEFINITION, YIELD_DEFINITION, paper_sequence, yield_pattern
 
 N_BOOT = 1000
 SUMMARY_METRICS: tuple[str, ...] = SCALAR_METRICS + ("level_estimation_accuracy",)
-TABLE_METRICS: tuple[str, ...] = ("collision", "success", "timeout", "time_to_goal",
+TABLE_METRICS: tuple[str, ...] = ("collision", "error", "success", "timeout", "time_to_goal",
                                   "path_length_ratio", "min_distance",
                                   "personal_space_intrusion", "level_estimation_accuracy")
+PER_WALKER_RATES: tuple[str, ...] = ("yielded", "collided", "reached_goal")
 
 
-def rate_interval(values: Sequence[float], seed: int,
-                  n_boot: int = N_BOOT) -> dict[str, Any] | None:
-    """Mean and 95 % interval of a per-walker rate (yielded, collided, reached the goal)."""
-    return bootstrap_summary(values, seed, n_boot)
+def rate_interval(values: Sequence[float]) -> dict[str, Any] | None:
+    """Mean and 95 % Wilson interval of a per-walker rate (yielded, collided, reached the
+    goal), each 0 or 1 in an episode."""
+    return binary_summary(values)
+
+
+def interval_note(metrics: Sequence[str]) -> str:
+    """The footnote of a table of ``metrics``: which interval each cell carries."""
+    wilson = [m for m in metrics if m in BINARY_METRICS]
+    rest = [m for m in metrics if m not in BINARY_METRICS]
+    parts = []
+    if wilson:
+        parts.append(f"Wilson score interval for {', '.join(wilson)} (0 or 1 per episode)")
+    if rest:
+        parts.append("percentile bootstrap over episodes for "
+                     + ("the others" if wilson else ", ".join(rest)))
+    return "Cells read mean [95 % interval]: " + "; ".join(parts) + "."
+
+
+def seed_text(seed: int) -> str:
+    """``seed 1000003 (reporting block)``: a table header's seed and its block."""
+    return f"seed {seed} ({block_of(int(seed))} block)"
 
 
 def summarize(spec: RunSpec, episodes: dict[int, dict[str, Any]],
               entries: Sequence[str]) -> dict[str, Any]:
-    """``summary.json`` of a run from its finished episodes (sorted by index)."""
+    """``summary.json`` of a run from its finished episodes (sorted by index).
+
+    An episode ended by an exception counts in ``error`` and in no other metric, per-walker
+    rate or yield pattern: what it did before it failed is no outcome of the policy.
+    """
     ordered = [episodes[i] for i in sorted(episodes)]
-    agg = aggregate([ep.get("metrics") or {"error": 1.0} for ep in ordered], seed=spec.seed,
-                    n_boot=N_BOOT)
+    agg = aggregate([{"error": 1.0} if ep.get("error") else (ep.get("metrics") or {"error": 1.0})
+                     for ep in ordered], seed=spec.seed, n_boot=N_BOOT)
     metrics = {name: agg.get(name) for name in SUMMARY_METRICS}
-    agents = [a for ep in ordered for a in (ep.get("agents") or {})]
+    failed = [ep for ep in ordered if ep.get("error")]
+    completed = [ep for ep in ordered if not ep.get("error")]
+    agents = [a for ep in completed for a in (ep.get("agents") or {})]
     agents = list(dict.fromkeys(agents)) or [f"walker_{i}" for i in range(len(entries))]
     per_agent: dict[str, Any] = {}
     for k, agent in enumerate(agents):
-        rows = [ep["agents"][agent] for ep in ordered if agent in (ep.get("agents") or {})]
+        rows = [ep["agents"][agent] for ep in completed if agent in (ep.get("agents") or {})]
         counts = Counter(r["maneuver"] for r in rows)
         per_agent[agent] = {
             "policy": entries[k] if k < len(entries) else None,
-            "yielded": rate_interval([float(r["yielded"]) for r in rows], spec.seed),
+            "yielded": rate_interval([float(r["yielded"]) for r in rows]),
             "maneuvers": {m: counts.get(m, 0) for m in
                           ("straight", "swerve_left", "swerve_right", "slow")},
-            "collided": rate_interval([float(r["collided"]) for r in rows], spec.seed),
-            "reached_goal": rate_interval([float(r["reached_goal"]) for r in rows], spec.seed),
+            "collided": rate_interval([float(r["collided"]) for r in rows]),
+            "reached_goal": rate_interval([float(r["reached_goal"]) for r in rows]),
         }
-    patterns = Counter(yield_pattern(ep) for ep in ordered if ep.get("agents"))
-    sequences = [ep for ep in ordered if ep.get("agents") and paper_sequence(ep)]
+    patterns = Counter(yield_pattern(ep) for ep in completed if ep.get("agents"))
+    sequences = [ep for ep in completed if ep.get("agents") and paper_sequence(ep)]
     outcomes = Counter((yield_pattern(ep), bool((ep.get("metrics") or {}).get("collision")))
-                       for ep in ordered if ep.get("agents"))
+                       for ep in completed if ep.get("agents"))
     errors = [{"index": ep["index"], "seed": ep["seed"],
-               "message": _last_line(ep["error"])} for ep in ordered if ep.get("error")]
+               "message": _last_line(ep["error"])} for ep in failed]
     missing = [i for i in range(spec.episodes) if i not in episodes]
     return {
         "scenario": spec.scenario,
@@ -74,8 +102,13 @@ def summarize(spec: RunSpec, episodes: dict[int, dict[str, Any]],
         "episodes_planned": int(spec.episodes),
         "missing": missing,
         "seed": int(spec.seed),
+        "seed_block": block_of(int(spec.seed)),
         "max_cycles": spec.max_cycles,
         "metrics": metrics,
+        "intervals": {**{name: interval_kind(name) for name in SUMMARY_METRICS},
+                      **{f"per_agent/{rate}": "wilson" for rate in PER_WALKER_RATES},
+                      "per_policy/success": "bootstrap",
+                      "per_policy/collisions_per_agent": "bootstrap"},
         "per_policy": agg.get("per_policy", {}),
         "per_agent": per_agent,
         "yield_patterns": dict(sorted(patterns.items())),
@@ -121,7 +154,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
              f"Scenario `{summary['scenario']}`" + (f" with `{json.dumps(args)}`" if args else "")
              + f", policies `{summary['policies']}`, {summary['episodes']} episodes"
              + (f" of {summary['episodes_planned']}" if summary["missing"] else "")
-             + f", seed {summary['seed']}.", ""]
+             + f", {seed_text(summary['seed'])}.", ""]
     lines += [format_table([(summary["policies"], summary["metrics"])], TABLE_METRICS), ""]
     lines += ["## Per walker", "", "| walker | policy | yielded | straight / left / right / "
               "slow | collided | reached goal |", "|---|---|---|---|---|---|"]
@@ -159,7 +192,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     lines += ["", "## Definitions", "", f"- **yielded**: {YIELD_DEFINITION}"]
     lines += [f"- **{name}**: {METRIC_DEFINITIONS[name]}" for name in SUMMARY_METRICS
               if name in METRIC_DEFINITIONS]
-    lines += ["", "Cells read mean [95 % bootstrap interval over episodes].", ""]
+    lines += ["", interval_note(TABLE_METRICS) + " Per-walker rates: Wilson; per-policy "
+              "rates: bootstrap.", ""]
     return "\n".join(lines)
 
 
@@ -174,7 +208,8 @@ def compare_report(states) -> tuple[str, dict[str, Any]]:
     """The compare table (markdown) and ``compare.json`` from finished runs."""
     rows = [(s.spec.label or s.spec.name, s.summary["metrics"]) for s in states]
     first = states[0].summary
-    lines = [f"# Compare: {first['episodes_planned']} episodes per row, seed {first['seed']}",
+    lines = [f"# Compare: {first['episodes_planned']} episodes per row, "
+             f"{seed_text(first['seed'])}",
              "", format_table(rows, TABLE_METRICS)]
     mixed = [s for s in states if len(s.summary["per_policy"]) > 1]
     if mixed:
@@ -201,7 +236,7 @@ def compare_report(states) -> tuple[str, dict[str, Any]]:
         lines += [f"- **the paper's sequence**: {SEQUENCE_DEFINITION}"]
     lines += [f"- **{name}**: {METRIC_DEFINITIONS[name]}" for name in SUMMARY_METRICS
               if name in METRIC_DEFINITIONS]
-    lines += ["", "Cells read mean [95 % bootstrap interval over episodes]."]
+    lines += ["", interval_note(TABLE_METRICS)]
     data = {"rows": [{"label": s.spec.label, "scenario": s.spec.scenario,
                       "policies": s.spec.policies, "directory": str(s.directory),
                       "summary": s.summary} for s in states]}
