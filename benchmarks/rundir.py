@@ -17,6 +17,7 @@ A run directory holds::
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -140,6 +141,7 @@ def run_config(run: CheckedRun, provenance: dict[str, Any],
         "command": command,
         **spec.to_dict(),
         "agents": run.assignment,
+        "policy_options": policy_options(run.entries),
         "env_kwargs": spec.env_kwargs(),
         "episode_seeds": "int(numpy.random.SeedSequence(seed, spawn_key=(index,))"
                          ".generate_state(1)[0])",
@@ -147,6 +149,18 @@ def run_config(run: CheckedRun, provenance: dict[str, Any],
         **provenance,
         "primitive_library": primitive_library_info() if uses_reference else None,
     }
+
+
+def policy_options(entries) -> dict[str, dict[str, Any]]:
+    """Each distinct SPEC entry -> the keyword arguments its policy is built with (an infinite
+    value as the text ``inf``, which JSON cannot hold as a number)."""
+    from policies.registry import entry_options
+
+    def plain(value):
+        return str(value) if isinstance(value, float) and not math.isfinite(value) else value
+
+    return {entry: {k: plain(v) for k, v in entry_options(entry).items()}
+            for entry in dict.fromkeys(entries)}
 
 
 def primitive_library_info() -> dict[str, Any]:

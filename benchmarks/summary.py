@@ -66,8 +66,9 @@ def summarize(spec: RunSpec, episodes: dict[int, dict[str, Any]],
     rate or yield pattern: what it did before it failed is no outcome of the policy.
     """
     ordered = [episodes[i] for i in sorted(episodes)]
-    agg = aggregate([{"error": 1.0} if ep.get("error") else (ep.get("metrics") or {"error": 1.0})
-                     for ep in ordered], seed=spec.seed, n_boot=N_BOOT)
+    agg = aggregate([{"error": 1.0} if ep.get("error")
+                     else {**(ep.get("metrics") or {}), "error": 0.0} for ep in ordered],
+                    seed=spec.seed, n_boot=N_BOOT)
     metrics = {name: agg.get(name) for name in SUMMARY_METRICS}
     failed = [ep for ep in ordered if ep.get("error")]
     completed = [ep for ep in ordered if not ep.get("error")]

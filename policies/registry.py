@@ -129,6 +129,15 @@ def policy_factory(spec: str) -> Callable[[], Policy]:
     return factory
 
 
+def entry_options(spec: str) -> dict[str, Any]:
+    """The keyword arguments one SPEC entry builds its policy with: those its name fixes
+    (``level``, a ``paper:`` entry's options) and those it gives after ``?``."""
+    name, options = split_entry(spec)
+    named = _named(name)
+    fixed = named[1] if named is not None else {}
+    return {**fixed, **options}
+
+
 def make_policy(spec: str) -> Policy:
     """A new policy object for one SPEC entry."""
     spec = spec.strip()

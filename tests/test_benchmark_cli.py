@@ -79,10 +79,15 @@ def test_run_writes_a_complete_run_directory(tmp_path):
 
 
 def test_help_texts():
-    for command in ([], ["run"], ["compare"], ["paper"], ["plot"]):
+    for command in ([], ["run"], ["compare"], ["paper"], ["ablate"], ["plot"]):
         r = bench(*command, "--help")
         assert "usage:" in r.stdout
-    assert "--scenario-arg KEY=VALUE" in bench("run", "--help").stdout
+    run_help = " ".join(bench("run", "--help").stdout.split())
+    assert "--scenario-arg KEY=VALUE" in run_help
+    # The seed blocks and the exit status of failed episodes are in every command's help.
+    assert "--seed 0 is the tuning block" in run_help
+    assert "--seed 1000003 the reporting block" in run_help
+    assert "3 done, but some episode ended by a policy's exception" in run_help
 
 
 @pytest.mark.parametrize("args, message", [
@@ -106,13 +111,20 @@ def test_help_texts():
     (["compare", "--scenario", "head_on", "--scenario", "six_agents", "--policies",
       "straight,orca"], "2 entries for 6 agents"),
     (["paper", "--only", "levels,everything"], "unknown group"),
+    (["run", "--scenario", "head_on", "--policies", "level:2?candidatez=1"],
+     "unknown option(s) ['candidatez']; valid keys: ['candidates', 'clearance', 'commitment'"),
+    (["run", "--scenario", "head_on", "--policies", "estimating?estimator=psychic"],
+     "estimating?estimator=psychic"),
+    (["ablate", "--only", "head_on_1_0,everywhere"], "unknown group(s) ['everywhere']"),
+    (["ablate", "--scenario", "head_on", "--policies", "orca"], "nothing to ablate"),
+    (["ablate", "--policies", "estimating"], "needs --scenario"),
     (["run", "--resume", "/nonexistent/run"], "no config.json"),
     (["plot", "/nonexistent/run"], "not a results directory"),
     (["walk"], "invalid choice"),
 ])
 def test_bad_arguments_end_with_one_line_and_status_2(tmp_path, args, message):
     out = tmp_path / "out"
-    extra = ["--out", str(out)] if args[0] in ("run", "compare", "paper") and \
+    extra = ["--out", str(out)] if args[0] in ("run", "compare", "paper", "ablate") and \
         "--resume" not in args else []
     r = bench(*args, *extra, check=False, timeout=60)
     assert r.returncode == 2, r.stderr
@@ -436,7 +448,8 @@ def test_a_policy_that_raises_is_reported_and_the_run_goes_on(tmp_path):
     out = tmp_path / "boom"
     r = bench("run", "--scenario", "head_on", "--policies",
               "tests.test_harness:exploding_policy,straight", "--episodes", 4, "--seed", 0,
-              "--workers", 2, "--out", out, "--no-plots", *FAST)
+              "--workers", 2, "--out", out, "--no-plots", *FAST, check=False)
+    assert r.returncode == 3, r.stderr  # everything written, but some episode failed
     eps = lines(out / "episodes.jsonl")
     assert len(eps) == 4
     failed = [e for e in eps if e["error"]]
@@ -454,10 +467,34 @@ def test_a_policy_that_raises_is_reported_and_the_run_goes_on(tmp_path):
 
 def test_an_invalid_action_is_an_episode_error(tmp_path):
     out = tmp_path / "nan"
-    bench("run", "--scenario", "head_on", "--policies", "tests.test_harness:nan_policy,straight",
-          "--episodes", 1, "--workers", 1, "--out", out, "--no-plots", *FAST)
+    r = bench("run", "--scenario", "head_on", "--policies",
+              "tests.test_harness:nan_policy,straight", "--episodes", 1, "--workers", 1,
+              "--out", out, "--no-plots", *FAST, check=False)
+    assert r.returncode == 3, r.stderr
     (episode,) = lines(out / "episodes.jsonl")
     assert "returned [nan, 0.0, 0.0]" in episode["error"]
+
+
+def test_a_policy_failing_every_episode_shows_error_1_not_collision_0(tmp_path):
+    out = tmp_path / "cmp"
+    r = bench("compare", "--scenario", "head_on", "--policies",
+              "tests.test_harness:nan_policy", "--policies", "straight", "--episodes", 3,
+              "--workers", 1, "--out", out, "--no-plots", *FAST, check=False)
+    assert r.returncode == 3, r.stderr
+    assert "3 episode(s) ended by an exception" in r.stderr
+    for text in ((out / "compare.md").read_text(), r.stdout):
+        header = next(ln for ln in text.splitlines() if ln.startswith("| | collision"))
+        assert header.startswith("| | collision | error |")
+        row = next(ln for ln in text.splitlines() if "tests.test_harness:nan_policy |" in ln)
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[1] == "-"  # no collision rate: no episode played to its end
+        assert cells[2].startswith("1.00 [")
+    assert "Wilson score interval for collision, error" in (out / "compare.md").read_text()
+    data = json.loads((out / "compare.json").read_text())
+    failed = data["rows"][0]["summary"]["metrics"]
+    assert failed["error"]["mean"] == 1.0 and failed["collision"] is None
+    assert failed["success"] is None
+    assert data["rows"][1]["summary"]["metrics"]["error"]["mean"] == 0.0
 
 
 def test_a_dead_worker_loses_only_its_episode(tmp_path):
@@ -473,6 +510,54 @@ def test_a_dead_worker_loses_only_its_episode(tmp_path):
 
 
 # -- the reference policies, once they exist ---------------------------------------------------
+
+def test_options_and_paper_entries_run_and_go_into_the_config(tmp_path):
+    need_reference_policies()
+    out = tmp_path / "options"
+    r = bench("run", "--scenario", "head_on", "--policies", "level:2?candidates=1",
+              "--episodes", 2, "--seed", 1000003, "--workers", 1, "--out", out, "--no-plots",
+              *FAST)
+    assert "seed 1000003 (reporting block)" in r.stdout
+    config = json.loads((out / "config.json").read_text())
+    assert config["policy_options"] == {"level:2?candidates=1": {"level": 2, "candidates": 1}}
+    assert all(e["error"] is None for e in lines(out / "episodes.jsonl"))
+    out = tmp_path / "paper_entries"
+    bench("run", "--scenario", "head_on", "--policies", "paper:level:1,paper:level:0",
+          "--episodes", 2, "--workers", 1, "--out", out, "--no-plots", *FAST)
+    eps = lines(out / "episodes.jsonl")
+    assert all(e["error"] is None for e in eps)
+    assert set(eps[0]["record"]["policy_names"].values()) == {"paper:level:1", "paper:level:0"}
+    options = json.loads((out / "config.json").read_text())["policy_options"]
+    assert options["paper:level:1"]["candidates"] == 1
+    assert options["paper:level:1"]["recognition_dims"] == "all"
+
+
+def test_ablate_runs_every_configuration_on_the_same_seeds(tmp_path):
+    need_reference_policies()
+    out = tmp_path / "ablate"
+    r = bench("ablate", "--scenario", "head_on", "--policies", "level:1,level:0",
+              "--episodes", 1, "--seed", 1000003, "--workers", 2, "--out", out, *FAST,
+              timeout=900)
+    text = (out / "ablation.md").read_text()
+    assert "seed 1000003 (reporting block)" in text and "seed 1000003" in r.stdout
+    table = [ln for ln in text.splitlines() if ln.startswith("| ")]
+    assert table[0].startswith("| | head_on_1_0 collision | head_on_1_0 success | "
+                               "head_on_1_0 error |")
+    labels = [ln.split("|")[1].strip() for ln in table[1:]]
+    assert labels[0] == "default" and labels[-1] == "paper"
+    assert "-response check" in labels and "-remembered responses" not in labels
+    data = json.loads((out / "ablation.json").read_text())
+    (group,) = data["groups"]
+    specs = {row["label"]: row["spec"] for row in group["rows"]}
+    assert specs["paper"] == "paper:level:1,level:0"
+    assert specs["-commitment"] == "level:1?commitment=0,level:0"
+    seeds = {tuple(e["seed"] for e in lines(out / row["run"] / "episodes.jsonl"))
+             for row in json.loads((out / "config.json").read_text())["groups"][0]["rows"]}
+    assert len(seeds) == 1
+    # Resuming a finished ablation plays nothing and writes the same table.
+    before = (out / "ablation.json").read_text()
+    bench("ablate", "--resume", out, "--no-progress")
+    assert (out / "ablation.json").read_text() == before
 
 def test_level_k_and_estimating_smoke(tmp_path):
     need_reference_policies()

@@ -243,12 +243,18 @@ def test_summary_has_a_stable_shape_and_ignores_arrival_order():
     assert json.dumps(s) == json.dumps(again)
     assert {"scenario", "policies", "episodes", "metrics"} <= set(s)
     assert s["episodes"] == 4 and s["missing"] == []
-    assert s["metrics"]["collision"]["mean"] == 0.25
+    # The failed episode 2 counts in error only: collision and yields are over 0, 1 and 3.
+    assert s["metrics"]["error"]["mean"] == 0.25 and s["metrics"]["error"]["n"] == 4
+    assert s["metrics"]["collision"]["mean"] == pytest.approx(1 / 3)
+    assert s["metrics"]["collision"]["n"] == 3
     assert len(s["metrics"]["collision"]["ci95"]) == 2
     assert s["metrics"]["level_estimation_accuracy"] is None
-    assert s["per_agent"]["walker_0"]["yielded"]["mean"] == 0.75
+    assert s["per_agent"]["walker_0"]["yielded"]["mean"] == pytest.approx(2 / 3)
     assert s["per_agent"]["walker_0"]["policy"] == "level:1"
-    assert s["yield_patterns"] == {"none": 1, "walker_0": 3}
+    assert s["yield_patterns"] == {"none": 1, "walker_0": 2}
+    assert s["intervals"]["collision"] == "wilson" and s["intervals"]["success"] == "bootstrap"
+    assert s["intervals"]["per_agent/yielded"] == "wilson"
+    assert s["seed_block"] == "tuning"
     assert s["yield_pattern_collisions"]["none"] == {"episodes": 1, "collisions": 1}
     assert s["errors"] == [{"index": 2, "seed": episode_seed(0, 2),
                             "message": "RuntimeError: boom"}]
@@ -281,12 +287,17 @@ def test_paper_plan_shares_runs_between_experiments():
     keys = {e.key: e.run_key() for e in plan.experiments}
     assert keys["case2"] == keys["levels_1_1"] == keys["figure7_1_1"]
     assert keys["figure7_2_1"] == keys["levels_2_1"]
-    assert len(plan.runs) == 1 + 25 + len(paper.ESTIMATION_ENCOUNTERS) + 2
+    default_runs = 1 + 25 + len(paper.ESTIMATION_ENCOUNTERS) + 2
+    # Every run again with paper: entries, but for (0, 0), where nothing reasons.
+    assert len(plan.runs) == 2 * default_runs - 1
     assert all(spec.episodes == 3 for spec in plan.runs.values())
     assert plan.runs[keys["six_case1"]].policies == \
         "estimating,estimating,level:1,level:1,level:1,level:0"
+    six = next(e for e in plan.experiments if e.key == "six_case1")
+    assert plan.runs[six.paper_run_key()].policies == \
+        "paper:estimating,paper:estimating,paper:level:1,paper:level:1,paper:level:1,level:0"
     only = paper.plan(episodes=1, groups=["figure7"])
-    assert len(only.runs) == 4
+    assert len(only.runs) == 4 + 3
     with pytest.raises(BenchmarkError):
         paper.parse_groups("levels,everything")
 
@@ -307,10 +318,18 @@ def test_paper_report_from_summaries():
     spec = RunSpec("head_on", "level:1,level:0", 4)
     summary = summarize(spec, {i: _episode(i, False, True) for i in range(4)},
                         ["level:1", "level:0"])
-    text, data = paper_report(plan, {paper.run_key("head_on", "level:1,level:0", {}): summary})
+    collided = summarize(spec, {i: _episode(i, True, False) for i in range(4)},
+                         ["paper:level:1", "level:0"])
+    text, data = paper_report(plan, {
+        paper.run_key("head_on", "level:1,level:0", {}): summary,
+        paper.run_key("head_on", "paper:level:1,level:0", {}): collided})
     assert "## 5.2 Level table" in text and "## 5.3 Six walkers" in text
-    assert "0% (A 100%, B 0%)" in text
+    assert "0% (A 100%, B 0%)" in text and "100% (A 0%, B 0%)" in text
+    assert "seed 0 (tuning block)" in text
     table = data["level_table"]
     assert table["collision"][1][0] == 0.0 and table["collision"][0][1] is None
     assert table["yield_A"][1][0] == 1.0
+    assert data["level_table_paper"]["collision"][1][0] == 1.0
+    figure7 = next(e for e in data["experiments"] if e["key"] == "figure7_1_0")
+    assert figure7["measured_paper"]["collision"]["mean"] == 1.0
     json.dumps(data, allow_nan=False)

@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 
 from benchmarks import metrics
+from benchmarks.intervals import wilson_interval
 from benchmarks.metrics import (
     METRIC_DEFINITIONS,
     SCALAR_METRICS,
     aggregate,
     episode_metrics,
     format_table,
+    interval_kind,
 )
 from policies.rollout import EpisodeRecord
 
@@ -301,10 +303,30 @@ def test_aggregate_means_ci_and_missing_values():
 
 
 def test_bootstrap_is_seeded():
-    episodes = [{"collision": float(x)} for x in np.random.default_rng(1).random(30) < 0.3]
-    a = aggregate(episodes, seed=7)["collision"]["ci95"]
-    assert a == aggregate(episodes, seed=7)["collision"]["ci95"]
-    assert a != aggregate(episodes, seed=8)["collision"]["ci95"]
+    episodes = [{"success": float(x)} for x in np.random.default_rng(1).random(30)]
+    a = aggregate(episodes, seed=7)["success"]["ci95"]
+    assert a == aggregate(episodes, seed=7)["success"]["ci95"]
+    assert a != aggregate(episodes, seed=8)["success"]["ci95"]
+
+
+def test_binary_metrics_get_wilson_intervals_and_the_others_the_bootstrap():
+    episodes = [{"collision": float(x), "error": 0.0, "success": float(x), "timeout": 0.5}
+                for x in np.random.default_rng(1).random(30) < 0.3]
+    agg = aggregate(episodes, seed=7)
+    k = sum(ep["collision"] for ep in episodes)
+    assert agg["collision"]["ci95"] == list(wilson_interval(int(k), 30))
+    assert aggregate(episodes, seed=8)["collision"] == agg["collision"]  # no resampling
+    assert {m: agg[m]["interval"] for m in ("collision", "error", "success", "timeout")} == \
+        {"collision": "wilson", "error": "wilson", "success": "bootstrap",
+         "timeout": "bootstrap"}
+    assert interval_kind("collision") == "wilson" and interval_kind("min_distance") == \
+        "bootstrap"
+
+
+def test_fifty_episodes_without_a_collision_are_not_certain():
+    agg = aggregate([{"collision": 0.0}] * 50)
+    assert agg["collision"]["mean"] == 0.0
+    assert agg["collision"]["ci95"] == [0.0, pytest.approx(0.0713, abs=5e-4)]
 
 
 def test_aggregate_level_estimation_latency_and_per_policy():
