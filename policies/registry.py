@@ -34,8 +34,13 @@ PAPER_LEVEL_OPTIONS: dict[str, Any] = {
     "synthesis": "sample",              # Monte Carlo node durations
 }
 """The options that make a reference policy the method as the paper publishes it (``paper:``
-entries): every addition of this project switched off. The partner frame stays ``reference``
-(docs/method.md, section 2): a trunk-frame library gives no level pattern."""
+entries): every addition of this project switched off. Three parts stay as this project reads
+them, where the paper's cannot be run as such: the partner frame stays ``reference``
+(docs/method.md, section 2: a trunk-frame library gives no level pattern); the level-0
+prediction stays ``constant_velocity``, which predicts a straight walker as well as the paper's
+HMM synthesis in this simulation and costs no forward pass (``paper:level:K?predictor=hmm``
+runs the paper's); and the walker's own path in target selection is its current plan
+(docs/method.md, section 6), which no option switches back."""
 
 PAPER_ESTIMATING_OPTIONS: dict[str, Any] = {
     **PAPER_LEVEL_OPTIONS, "estimator": "threshold", "remember_responses": False}
