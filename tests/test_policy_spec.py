@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from policies.registry import (
@@ -75,3 +76,18 @@ def test_paper_entries_switch_every_addition_off():
     assert estimating.remember_responses is PAPER_ESTIMATING_OPTIONS["remember_responses"]
     with pytest.raises(ValueError, match="unknown policy"):
         policy_factory("paper:orca")
+
+
+def test_options_reach_a_single_robot_crowd():
+    from policies.registry import crowd_from_spec
+    from recursive_crowd_env import SingleRobotEnv
+
+    env = SingleRobotEnv(crowd_policies=crowd_from_spec("paper:estimating?commitment=0.5"),
+                         scenario="head_on")
+    env.reset(seed=0)
+    env.step(np.zeros(3, dtype=np.float32))
+    (walker,) = env.crowd_policies.values()
+    assert walker.name == "paper:estimating?commitment=0.5" and walker.commitment == 0.5
+    assert walker.remember_responses is False and walker.reasoner.candidates == 1
+    with pytest.raises(ValueError, match="valid keys"):
+        crowd_from_spec("estimating?comitment=0.5")
