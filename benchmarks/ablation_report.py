@@ -14,7 +14,7 @@ import numpy as np
 
 from policies.spec import split_entry
 
-from .ablation import reasons
+from .ablation import ADDITIONS, reasons
 from .metrics import METRIC_DEFINITIONS, format_table
 from .seed_blocks import block_of
 from .summary import interval_note
@@ -47,7 +47,9 @@ def report(groups: Sequence[dict[str, Any]], episodes: int, seed: int) -> tuple[
     ``groups``: one dict per scene group with ``key``, ``scenario``, ``policies``,
     ``scenario_args`` and ``rows``, a list of ``{"label", "spec", "summary", "latency"}``.
     """
-    labels = list(dict.fromkeys(row["label"] for g in groups for row in g["rows"]))
+    order = ["default", *(f"-{a}" for a in ADDITIONS), "paper"]
+    labels = sorted(dict.fromkeys(row["label"] for g in groups for row in g["rows"]),
+                    key=lambda label: order.index(label) if label in order else len(order))
     columns = [f"{g['key']} {m}" for g in groups for m in (*GROUP_METRICS, LATENCY)]
     table_rows = []
     for label in labels:
