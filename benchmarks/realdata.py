@@ -85,15 +85,15 @@ PROG = "recursive-crowd-bench realdata"
 
 # -- arguments --------------------------------------------------------------------------------
 
-
-
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``recursive-crowd-bench realdata``."""
     parser.add_argument("--data", required=True, metavar="DIR",
                         help="pedestrian data directory, one folder per scene "
                              "(e.g. ../shared/data/pedestrians)")
+    parser.add_argument("--protocol", choices=("encounters", "field"), default="encounters",
+                        help="encounters: the two-person encounters with the HMM predictions "
+                             "(default); field: every window of every pedestrian with the "
+                             "baselines, subsets all/moving/interacting/encounters")
     parser.add_argument("--test-scene", action="append", default=None, metavar="NAME",
                         help="test only this scene (repeatable); default every scene but "
                              f"{TRAIN_ONLY}")
@@ -150,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
     from policies.realdata.loaders import TrackFormatError
 
     try:
+        if getattr(args, "protocol", "encounters") == "field":
+            from .realdata_field import run_field
+
+            return run_field(args)
         return _run(args)
     except (RealdataError, TrackFormatError) as exc:
         sys.stderr.write(f"{PROG}: error: {' '.join(str(exc).split())}\n")
