@@ -94,6 +94,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="encounters: the two-person encounters with the HMM predictions "
                              "(default); field: every window of every pedestrian with the "
                              "baselines, subsets all/moving/interacting/encounters")
+    parser.add_argument("--no-crowd", action="store_true",
+                        help="--protocol field: skip the social-force and ORCA predictions")
     parser.add_argument("--test-scene", action="append", default=None, metavar="NAME",
                         help="test only this scene (repeatable); default every scene but "
                              f"{TRAIN_ONLY}")

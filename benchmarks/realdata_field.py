@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .realdata_cases import STEP_DT, discover_scenes, rounded, scene_cases
+from .realdata_cases import STEP_DT, RealdataError, discover_scenes, rounded, scene_cases
+from .realdata_crowd import CROWD_METHODS, NEIGHBOUR_RANGE, SUBSTEP, crowd_predictions
 from .realdata_windows import (
     BASELINES,
     GROUP_DISTANCE,
@@ -40,43 +41,52 @@ SUBSETS = ("all", "moving", "interacting", "encounters")
 ETH_REAL = "eth@0.667s"
 
 
-def scene_errors(files, dt: float) -> dict:
-    """``{"people": (W,) str, "moving", "interacting": (W,) bool, "ade"/"fde": {method:
-    (W,)}}`` over the windows of a scene's files read at ``dt`` s per step."""
+def scene_errors(files, dt: float, crowd: bool = True, log=lambda message: None) -> dict:
+    """``{"people": (W,) str, "keys": (W,) (file, id, first frame), "moving", "interacting":
+    (W,) bool, "ade"/"fde": {method: (W,)}}`` over the windows of a scene's files read at
+    ``dt`` s per step; ``crowd`` adds social force and ORCA."""
     from policies.realdata import load_tracks
 
-    people, moving, interacting, positions = [], [], [], []
+    out = {"people": [], "keys": [], "moving": [], "interacting": [], "ade": {}, "fde": {}}
     for path in files:
         windows = extract_windows(load_tracks(path, dt=dt))
-        people.extend(f"{path.name}:{p}" for p in windows.people)
-        moving.append(windows.moving)
-        interacting.append(windows.interacting)
-        positions.append(windows.positions)
-    positions = np.concatenate(positions) if positions else np.zeros((0, N_OBS + N_PRED, 2))
-    out = {"people": np.array(people), "moving": np.concatenate(moving),
-           "interacting": np.concatenate(interacting), "ade": {}, "fde": {}}
-    for method, pred in baseline_predictions(positions[:, :N_OBS]).items():
-        out["ade"][method], out["fde"][method] = displacement_errors(pred, positions[:, N_OBS:])
+        out["people"].extend(f"{path.name}:{p}" for p in windows.people)
+        out["keys"].extend((path.name, int(p), int(f))
+                           for p, f in zip(windows.people, windows.frames, strict=True))
+        out["moving"].append(windows.moving)
+        out["interacting"].append(windows.interacting)
+        future = windows.positions[:, N_OBS:]
+        preds = baseline_predictions(windows.positions[:, :N_OBS])
+        if crowd:
+            t0 = time.perf_counter()
+            preds.update(crowd_predictions(windows, N_OBS, N_PRED))
+            log(f"{path.name}: social force and ORCA in {time.perf_counter() - t0:.1f} s")
+        for method, pred in preds.items():
+            ade, fde = displacement_errors(pred, future)
+            out["ade"].setdefault(method, []).append(ade)
+            out["fde"].setdefault(method, []).append(fde)
+    out["people"] = np.array(out["people"])
+    for name in ("moving", "interacting"):
+        out[name] = np.concatenate(out[name]).astype(bool)
+    for name in ("ade", "fde"):
+        out[name] = {m: np.concatenate(v) for m, v in out[name].items()}
     return out
 
 
-def encounter_errors(files, scene: str, seed: int) -> dict:
-    """The same errors on the distinct partner windows of the scene's encounters (all of
-    them, at 0.4 s per step)."""
+def encounter_mask(files, scene: str, keys: list, seed: int) -> np.ndarray:
+    """(W,) bool: the windows that are a partner's window of one of the scene's two-person
+    encounters (:func:`~benchmarks.realdata_cases.scene_cases`, all of them, at 0.4 s per
+    step), each window once however many encounters cut it."""
     cases, _, _, _ = scene_cases(files, scene, 0, seed)
-    seen, people, positions = set(), [], []
-    for case in cases:
-        key = (case.source, case.ids[0], int(case.frames[0]))
-        if key in seen:
-            continue
-        seen.add(key)
-        people.append(f"{case.source}:{case.ids[0]}")
-        positions.append(case.positions[0])
-    positions = np.array(positions).reshape(-1, N_OBS + N_PRED, 2)
-    out = {"people": np.array(people), "ade": {}, "fde": {}}
-    for method, pred in baseline_predictions(positions[:, :N_OBS]).items():
-        out["ade"][method], out["fde"][method] = displacement_errors(pred, positions[:, N_OBS:])
-    return out
+    wanted = {(Path(c.source).name, int(c.ids[0]), int(c.frames[0])) for c in cases}
+    index = {key: i for i, key in enumerate(keys)}
+    missing = wanted - set(index)
+    if missing:
+        raise RealdataError(f"{scene}: {len(missing)} encounter windows are not among the "
+                            f"scene's full 20-step windows")
+    mask = np.zeros(len(keys), dtype=bool)
+    mask[[index[key] for key in wanted]] = True
+    return mask
 
 
 def subset_cell(errors: dict, mask: np.ndarray, seed: int) -> dict:
@@ -115,7 +125,7 @@ def mean_entry(scenes: dict, names: list[str]) -> dict:
 
 
 def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = True,
-                 log=lambda message: None) -> dict:
+                 crowd: bool = True, log=lambda message: None) -> dict:
     """The ``realdata.json`` of the field's protocol (see the module's docstring)."""
     from policies.realdata.loaders import ETH_BIWI_DT
 
@@ -126,7 +136,7 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
     scenes = {}
     for name, folder, dt in runs:
         t0 = time.perf_counter()
-        errors = scene_errors(files[folder], dt)
+        errors = scene_errors(files[folder], dt, crowd, log)
         n = len(errors["people"])
         scenes[name] = {
             "all": subset_cell(errors, np.ones(n, dtype=bool), seed),
@@ -134,9 +144,8 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
             "interacting": subset_cell(errors, errors["interacting"], seed),
         }
         if encounters and dt == STEP_DT:
-            enc = encounter_errors(files[folder], folder, seed)
             scenes[name]["encounters"] = subset_cell(
-                enc, np.ones(len(enc["people"]), dtype=bool), seed)
+                errors, encounter_mask(files[folder], folder, errors["keys"], seed), seed)
         log(f"{name}: {n} windows in {time.perf_counter() - t0:.1f} s")
     averaged = [name for name, _, dt in runs if dt == STEP_DT]
     if averaged:
@@ -154,15 +163,23 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
                                f"{INTERACTION_HORIZON} s; group members excluded (tracked "
                                f"over the observation, always within {GROUP_DISTANCE} m, mean "
                                f"velocities less than {GROUP_VELOCITY} m/s apart)",
-                "encounters": "secondary: the partner windows of the two-person encounters "
-                              "(the default protocol), each window once, at 0.4 s",
+                "encounters": "secondary: the windows that are a partner's window of a "
+                              "two-person encounter (the default protocol), each once; "
+                              "chosen knowing the future, so not a test of prediction alone",
             },
             "methods": {
                 "constant_velocity": "the last observed step, repeated",
                 f"constant_velocity_mean{MEAN_K}": f"the mean of the last {MEAN_K} observed "
                                                    "steps, repeated",
                 "linear": "least-squares straight line through the 8 observed positions",
+                "social_force": "the person simulated by the project's social-force "
+                                "function, desired velocity the last observed step's, among "
+                                "the others moving at constant velocity",
+                "orca": "the same with the project's ORCA function",
             },
+            "crowd_simulation": {"substep_s": SUBSTEP, "neighbour_range_m": NEIGHBOUR_RANGE,
+                                 "driven_by": "the pure functions of policies.baselines "
+                                              "(not the environment)"},
             "ade_ci95": "95 % cluster bootstrap over people (2000 draws)",
             "seed": seed,
         },
@@ -183,7 +200,7 @@ def format_field_table(report: dict) -> str:
         lines += [f"**{subset}** (ADE / FDE, m; [95 % interval of ADE])", "",
                   "| method | " + " | ".join(present) + " |",
                   "|---|" + "---|" * len(present)]
-        for method in BASELINES:
+        for method in BASELINES + CROWD_METHODS:
             row = []
             for s in present:
                 m = report["scenes"][s][subset]["methods"].get(method)
@@ -191,7 +208,7 @@ def format_field_table(report: dict) -> str:
                     row.append("-")
                     continue
                 text = f"{m['ade']:.2f} / {m['fde']:.2f}"
-                if m.get("ade_ci95"):
+                if m.get("ade_ci95"):  # the mean over scenes has none
                     text += f" [{m['ade_ci95'][0]:.2f}, {m['ade_ci95'][1]:.2f}]"
                 row.append(text)
             lines.append(f"| {method} | " + " | ".join(row) + " |")
@@ -199,7 +216,7 @@ def format_field_table(report: dict) -> str:
             f"{report['scenes'][s][subset]['n_windows']} "
             f"({report['scenes'][s][subset]['n_people']})" for s in present) + " |")
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n"
 
 
 def run_field(args) -> int:
@@ -210,7 +227,8 @@ def run_field(args) -> int:
         sys.stderr.write(f"[realdata field {time.perf_counter() - t_start:6.1f} s] "
                          f"{message}\n")
 
-    report = field_report(Path(args.data), args.test_scene, args.seed, log=log)
+    report = field_report(Path(args.data), args.test_scene, args.seed,
+                          crowd=not getattr(args, "no_crowd", False), log=log)
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "realdata.json", "w", encoding="utf-8") as fh:

@@ -45,7 +45,7 @@ BASELINES = ("constant_velocity", f"constant_velocity_mean{MEAN_K}", "linear")
 @dataclass
 class Windows:
     """The windows of one file. ``positions`` (W, 20, 2) m, steps 0-7 observed; ``people``
-    (W,) pedestrian ids; ``starts`` (W,) index of the first step on the file's frame grid;
+    (W,) pedestrian ids; ``frames`` (W,) video frame of each window's first step;
     ``moving``, ``interacting`` (W,) bool; ``neighbours`` a list of W arrays (K, 2, 2): the
     others' positions at the last two observed steps (for the crowd-driven baselines)."""
 
@@ -53,7 +53,7 @@ class Windows:
     dt: float
     positions: np.ndarray
     people: np.ndarray
-    starts: np.ndarray
+    frames: np.ndarray
     moving: np.ndarray
     interacting: np.ndarray
     neighbours: list
@@ -62,9 +62,9 @@ class Windows:
         return int(self.positions.shape[0])
 
 
-def frame_grid(track_file) -> tuple[np.ndarray, np.ndarray]:
-    """``(grid (F, P, 2) m with NaN where untracked, pedestrian ids (P,))`` of a
-    :class:`~policies.realdata.loaders.TrackFile` on its frame step."""
+def frame_grid(track_file) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(grid (F, P, 2) m with NaN where untracked, pedestrian ids (P,), video frame of row
+    0)`` of a :class:`~policies.realdata.loaders.TrackFile` on its frame step."""
     ids = np.array(sorted(track_file.tracks), dtype=np.int64)
     first = min(int(t.frames[0]) for t in track_file.tracks.values())
     last = max(int(t.frames[-1]) for t in track_file.tracks.values())
@@ -75,7 +75,7 @@ def frame_grid(track_file) -> tuple[np.ndarray, np.ndarray]:
         rows = (track.frames - first) // step
         on_grid = (track.frames - first) % step == 0
         grid[rows[on_grid], j] = track.positions[on_grid]
-    return grid, ids
+    return grid, ids, first
 
 
 def extract_windows(track_file, dt: float | None = None) -> Windows:
@@ -86,7 +86,7 @@ def extract_windows(track_file, dt: float | None = None) -> Windows:
         dt: seconds per step for the subsets' speeds and horizon; default the file's ``dt``.
     """
     dt = float(track_file.dt if dt is None else dt)
-    grid, ids = frame_grid(track_file)
+    grid, ids, first = frame_grid(track_file)
     n_frames, n_people = grid.shape[:2]
     length = N_OBS + N_PRED
     tracked = np.isfinite(grid[..., 0])
@@ -100,7 +100,7 @@ def extract_windows(track_file, dt: float | None = None) -> Windows:
             others = _others(grid, tracked, s, j)
             positions.append(window)
             people.append(ids[j])
-            starts.append(s)
+            starts.append(first + s * track_file.frame_step)
             moving.append(mean_speed(window[:N_OBS], dt) >= MOVING_SPEED)
             interacting.append(is_interacting(window[:N_OBS], grid[s:obs_end + 1, others], dt))
             neighbours.append(np.transpose(grid[obs_end - 1:obs_end + 1, others], (1, 0, 2))

@@ -12,6 +12,7 @@ import pytest
 
 from benchmarks import realdata as rd
 from benchmarks import realdata_windows as rw
+from benchmarks.realdata_crowd import CROWD_METHODS
 from policies.realdata import load_tracks
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "pedestrians"
@@ -44,7 +45,7 @@ def test_every_window_once_and_only_full_ones(tmp_path):
     windows = rw.extract_windows(load_tracks(path, dt=0.4))
     assert len(windows) == 7
     assert sorted(np.unique(windows.people, return_counts=True)[1].tolist()) == [1, 6]
-    keys = set(zip(windows.people.tolist(), windows.starts.tolist(), strict=True))
+    keys = set(zip(windows.people.tolist(), windows.frames.tolist(), strict=True))
     assert len(keys) == len(windows)
     assert windows.positions.shape == (7, 20, 2)
 
@@ -156,7 +157,7 @@ def test_field_report_schema(tmp_path, capsys):
         for subset, cell in cells.items():
             assert isinstance(cell["n_windows"], int) and isinstance(cell["n_people"], int)
             assert cell["n_windows"] <= cells["all"]["n_windows"]
-            assert set(cell["methods"]) == set(rw.BASELINES), subset
+            assert set(cell["methods"]) == set(rw.BASELINES + CROWD_METHODS), subset
             for m in cell["methods"].values():
                 if cell["n_windows"]:
                     assert set(m) == {"ade", "fde", "ade_ci95"}
@@ -173,3 +174,20 @@ def test_constant_velocity_matches_the_published_figures():
     for scene, published in (("hotel", 0.32), ("zara1", 0.43)):
         ade = report["scenes"][scene]["all"]["methods"]["constant_velocity"]["ade"]
         assert abs(ade - published) <= 0.03, (scene, ade)
+
+
+def test_crowd_models_keep_a_lone_walker_straight_and_swerve_for_a_head_on_one():
+    from benchmarks.realdata_crowd import simulate
+
+    observed = straight([0, 0], [1.0, 0], 8)
+    no_one = np.zeros((0, 2, 2))
+    expected = observed[-1] + np.arange(1, 13)[:, None] * (observed[-1] - observed[-2])
+    for method in CROWD_METHODS:
+        assert np.allclose(simulate(method, observed, no_one, 0.4, 12), expected), method
+    # Someone 4 m ahead walking straight at the person, 0.1 m off the line.
+    ahead = np.array([[[observed[-1, 0] + 4.4, 0.1], [observed[-1, 0] + 4.0, 0.1]]])
+    for method in CROWD_METHODS:
+        path = simulate(method, observed, ahead, 0.4, 12)
+        assert np.abs(path[:, 1]).max() > 0.1, method
+    with pytest.raises(ValueError, match="unknown crowd method"):
+        simulate("magic", observed, ahead, 0.4, 12)
