@@ -102,6 +102,12 @@ def subset_cell(errors: dict, mask: np.ndarray, seed: int) -> dict:
         cell["methods"][method] = {
             "ade": rounded(ade.mean()), "fde": rounded(fde.mean()),
             "ade_ci95": [rounded(x) for x in cluster_bootstrap(ade, people, seed)]}
+        if method != "constant_velocity":
+            # Paired: the same windows, the same people drawn for both methods.
+            diff = ade - errors["ade"]["constant_velocity"][mask]
+            cell["methods"][method]["ade_minus_cv"] = rounded(diff.mean())
+            cell["methods"][method]["ade_minus_cv_ci95"] = [
+                rounded(x) for x in cluster_bootstrap(diff, people, seed)]
     return cell
 
 
@@ -181,6 +187,8 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
                                  "driven_by": "the pure functions of policies.baselines "
                                               "(not the environment)"},
             "ade_ci95": "95 % cluster bootstrap over people (2000 draws)",
+            "ade_minus_cv": "paired ADE difference to constant_velocity on the same windows, "
+                            "with its ade_minus_cv_ci95 by the same bootstrap",
             "seed": seed,
         },
         "notes": notes,

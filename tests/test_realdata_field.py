@@ -158,10 +158,16 @@ def test_field_report_schema(tmp_path, capsys):
             assert isinstance(cell["n_windows"], int) and isinstance(cell["n_people"], int)
             assert cell["n_windows"] <= cells["all"]["n_windows"]
             assert set(cell["methods"]) == set(rw.BASELINES + CROWD_METHODS), subset
-            for m in cell["methods"].values():
-                if cell["n_windows"]:
-                    assert set(m) == {"ade", "fde", "ade_ci95"}
-                    assert m["ade_ci95"][0] <= m["ade"] <= m["ade_ci95"][1]
+            for method, m in cell["methods"].items():
+                if not cell["n_windows"]:
+                    continue
+                assert set(m) >= {"ade", "fde", "ade_ci95"}
+                assert m["ade_ci95"][0] <= m["ade"] <= m["ade_ci95"][1]
+                if method != "constant_velocity":
+                    lo, hi = m["ade_minus_cv_ci95"]
+                    assert lo <= m["ade_minus_cv"] <= hi
+                    cv = cell["methods"]["constant_velocity"]["ade"]
+                    assert m["ade_minus_cv"] == pytest.approx(m["ade"] - cv, abs=2e-4)
     assert "constant_velocity" in capsys.readouterr().out
 
 
