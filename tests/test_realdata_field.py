@@ -197,3 +197,22 @@ def test_crowd_models_keep_a_lone_walker_straight_and_swerve_for_a_head_on_one()
         assert np.abs(path[:, 1]).max() > 0.1, method
     with pytest.raises(ValueError, match="unknown crowd method"):
         simulate("magic", observed, ahead, 0.4, 12)
+
+
+def test_primitive_variants_reduce_to_constant_velocity_on_a_straight_synthesis():
+    from benchmarks.realdata_primitives import cv_correction, extend_at
+
+    dt = 0.01
+    observed = straight([0, 0], [1.0, 0.5], 8)
+    cv = rw.constant_velocity(observed[None])[0]
+    # A synthesis at another speed and heading, but straight: no correction to add.
+    last = np.array([3.0, -2.0])
+    path = last + np.arange(1, 201)[:, None] * dt * np.array([0.2, -0.7])
+    assert np.allclose(cv_correction(path, last, observed, dt), cv)
+    # A sideways swerve of the synthesis turns into one across the observed direction.
+    bent = path + np.c_[np.zeros(200), np.linspace(0, 0.3, 200)] @ np.array([[0, 0], [0, 1]])
+    delta = cv_correction(bent, last, observed, dt) - cv
+    assert np.abs(delta).max() > 0.01
+    # Past its end the path continues at the velocity given.
+    tail = extend_at(path - last, observed[-1], np.array([1.0, 0.5]))
+    assert np.allclose(tail[-1], observed[-1] + (path[-1] - last) + 2.8 * np.array([1.0, 0.5]))
