@@ -1,0 +1,247 @@
+"""The field's protocol on real people: every window of every pedestrian, per scene and subset.
+
+``recursive-crowd-bench realdata --protocol field --data DIR --out OUT`` writes
+``OUT/realdata.json`` in the schema ``{"protocol": {...}, "scenes": {SCENE: {SUBSET:
+{"n_windows", "n_people", "methods": {METHOD: {"ade", "fde", "ade_ci95"}}}}}}``, SUBSET in
+``all``, ``moving``, ``interacting`` (see :mod:`benchmarks.realdata_windows`) and
+``encounters`` (the two-person encounter windows of the default protocol, each window once),
+and ``"mean"`` over the scenes named in its ``"scenes"`` entry. eth is tested twice: ``eth``
+read at the conventional 0.4 s per step and ``eth@0.667s`` at its real step (same windows and
+ADE; the subsets' speeds and the interaction horizon change).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .realdata_cases import STEP_DT, RealdataError, discover_scenes, rounded, scene_cases
+from .realdata_crowd import CROWD_METHODS, NEIGHBOUR_RANGE, SUBSTEP, crowd_predictions
+from .realdata_windows import (
+    BASELINES,
+    GROUP_DISTANCE,
+    GROUP_VELOCITY,
+    INTERACTION_DISTANCE,
+    INTERACTION_HORIZON,
+    MEAN_K,
+    MOVING_SPEED,
+    N_OBS,
+    N_PRED,
+    baseline_predictions,
+    cluster_bootstrap,
+    displacement_errors,
+    extract_windows,
+)
+
+SUBSETS = ("all", "moving", "interacting", "encounters")
+ETH_REAL = "eth@0.667s"
+
+
+def scene_errors(files, dt: float, crowd: bool = True, log=lambda message: None) -> dict:
+    """``{"people": (W,) str, "keys": (W,) (file, id, first frame), "moving", "interacting":
+    (W,) bool, "ade"/"fde": {method: (W,)}}`` over the windows of a scene's files read at
+    ``dt`` s per step; ``crowd`` adds social force and ORCA."""
+    from policies.realdata import load_tracks
+
+    out = {"people": [], "keys": [], "moving": [], "interacting": [], "ade": {}, "fde": {}}
+    for path in files:
+        windows = extract_windows(load_tracks(path, dt=dt))
+        out["people"].extend(f"{path.name}:{p}" for p in windows.people)
+        out["keys"].extend((path.name, int(p), int(f))
+                           for p, f in zip(windows.people, windows.frames, strict=True))
+        out["moving"].append(windows.moving)
+        out["interacting"].append(windows.interacting)
+        future = windows.positions[:, N_OBS:]
+        preds = baseline_predictions(windows.positions[:, :N_OBS])
+        if crowd:
+            t0 = time.perf_counter()
+            preds.update(crowd_predictions(windows, N_OBS, N_PRED))
+            log(f"{path.name}: social force and ORCA in {time.perf_counter() - t0:.1f} s")
+        for method, pred in preds.items():
+            ade, fde = displacement_errors(pred, future)
+            out["ade"].setdefault(method, []).append(ade)
+            out["fde"].setdefault(method, []).append(fde)
+    out["people"] = np.array(out["people"])
+    for name in ("moving", "interacting"):
+        out[name] = np.concatenate(out[name]).astype(bool)
+    for name in ("ade", "fde"):
+        out[name] = {m: np.concatenate(v) for m, v in out[name].items()}
+    return out
+
+
+def encounter_mask(files, scene: str, keys: list, seed: int) -> np.ndarray:
+    """(W,) bool: the windows that are a partner's window of one of the scene's two-person
+    encounters (:func:`~benchmarks.realdata_cases.scene_cases`, all of them, at 0.4 s per
+    step), each window once however many encounters cut it."""
+    cases, _, _, _ = scene_cases(files, scene, 0, seed)
+    wanted = {(Path(c.source).name, int(c.ids[0]), int(c.frames[0])) for c in cases}
+    index = {key: i for i, key in enumerate(keys)}
+    missing = wanted - set(index)
+    if missing:
+        raise RealdataError(f"{scene}: {len(missing)} encounter windows are not among the "
+                            f"scene's full 20-step windows")
+    mask = np.zeros(len(keys), dtype=bool)
+    mask[[index[key] for key in wanted]] = True
+    return mask
+
+
+def subset_cell(errors: dict, mask: np.ndarray, seed: int) -> dict:
+    """One SUBSET entry of the schema from a scene's errors restricted to ``mask``."""
+    people = errors["people"][mask]
+    cell = {"n_windows": int(mask.sum()), "n_people": int(len(np.unique(people))),
+            "methods": {}}
+    for method in errors["ade"]:
+        ade, fde = errors["ade"][method][mask], errors["fde"][method][mask]
+        if not len(ade):
+            cell["methods"][method] = {"ade": None, "fde": None, "ade_ci95": None}
+            continue
+        cell["methods"][method] = {
+            "ade": rounded(ade.mean()), "fde": rounded(fde.mean()),
+            "ade_ci95": [rounded(x) for x in cluster_bootstrap(ade, people, seed)]}
+        if method != "constant_velocity":
+            # Paired: the same windows, the same people drawn for both methods.
+            diff = ade - errors["ade"]["constant_velocity"][mask]
+            cell["methods"][method]["ade_minus_cv"] = rounded(diff.mean())
+            cell["methods"][method]["ade_minus_cv_ci95"] = [
+                rounded(x) for x in cluster_bootstrap(diff, people, seed)]
+    return cell
+
+
+def mean_entry(scenes: dict, names: list[str]) -> dict:
+    """The unweighted mean over ``names`` of every (subset, method) ADE/FDE they all have."""
+    out = {"scenes": names}
+    for subset in SUBSETS:
+        cells = [scenes[s][subset] for s in names if subset in scenes[s]]
+        if len(cells) != len(names):
+            continue
+        methods = {}
+        for method in cells[0]["methods"]:
+            values = [c["methods"][method] for c in cells]
+            if any(v["ade"] is None for v in values):
+                continue
+            methods[method] = {k: rounded(np.mean([v[k] for v in values]))
+                               for k in ("ade", "fde")}
+        out[subset] = {"n_windows": sum(c["n_windows"] for c in cells),
+                       "n_people": sum(c["n_people"] for c in cells), "methods": methods}
+    return out
+
+
+def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = True,
+                 crowd: bool = True, log=lambda message: None) -> dict:
+    """The ``realdata.json`` of the field's protocol (see the module's docstring)."""
+    from policies.realdata.loaders import ETH_BIWI_DT
+
+    tests, files, notes = discover_scenes(data_dir, test_scenes)
+    runs = [(scene, scene, STEP_DT) for scene in tests]
+    if "eth" in tests:
+        runs.insert(tests.index("eth") + 1, (ETH_REAL, "eth", ETH_BIWI_DT))
+    scenes = {}
+    for name, folder, dt in runs:
+        t0 = time.perf_counter()
+        errors = scene_errors(files[folder], dt, crowd, log)
+        n = len(errors["people"])
+        scenes[name] = {
+            "all": subset_cell(errors, np.ones(n, dtype=bool), seed),
+            "moving": subset_cell(errors, errors["moving"], seed),
+            "interacting": subset_cell(errors, errors["interacting"], seed),
+        }
+        if encounters and dt == STEP_DT:
+            scenes[name]["encounters"] = subset_cell(
+                errors, encounter_mask(files[folder], folder, errors["keys"], seed), seed)
+        log(f"{name}: {n} windows in {time.perf_counter() - t0:.1f} s")
+    averaged = [name for name, _, dt in runs if dt == STEP_DT]
+    if averaged:
+        scenes["mean"] = mean_entry(scenes, averaged)
+    return {
+        "protocol": {
+            "name": "field: leave one scene out, every pedestrian, every window",
+            "n_obs": N_OBS, "n_pred": N_PRED, "stride": 1, "step_dt": STEP_DT,
+            "eth_real_step_dt": rounded(ETH_BIWI_DT) if "eth" in tests else None,
+            "subsets": {
+                "all": "every window of every pedestrian tracked over all 20 steps",
+                "moving": f"mean observed speed >= {MOVING_SPEED} m/s",
+                "interacting": f"constant-velocity predictions of the person and someone "
+                               f"else within {INTERACTION_DISTANCE} m in the next "
+                               f"{INTERACTION_HORIZON} s; group members excluded (tracked "
+                               f"over the observation, always within {GROUP_DISTANCE} m, mean "
+                               f"velocities less than {GROUP_VELOCITY} m/s apart)",
+                "encounters": "secondary: the windows that are a partner's window of a "
+                              "two-person encounter (the default protocol), each once; "
+                              "chosen knowing the future, so not a test of prediction alone",
+            },
+            "methods": {
+                "constant_velocity": "the last observed step, repeated",
+                f"constant_velocity_mean{MEAN_K}": f"the mean of the last {MEAN_K} observed "
+                                                   "steps, repeated",
+                "linear": "least-squares straight line through the 8 observed positions",
+                "social_force": "the person simulated by the project's social-force "
+                                "function, desired velocity the last observed step's, among "
+                                "the others moving at constant velocity",
+                "orca": "the same with the project's ORCA function",
+            },
+            "crowd_simulation": {"substep_s": SUBSTEP, "neighbour_range_m": NEIGHBOUR_RANGE,
+                                 "driven_by": "the pure functions of policies.baselines "
+                                              "(not the environment)"},
+            "ade_ci95": "95 % cluster bootstrap over people (2000 draws)",
+            "ade_minus_cv": "paired ADE difference to constant_velocity on the same windows, "
+                            "with its ade_minus_cv_ci95 by the same bootstrap",
+            "seed": seed,
+        },
+        "notes": notes,
+        "scenes": scenes,
+    }
+
+
+def format_field_table(report: dict) -> str:
+    """Markdown: ADE / FDE (m) per method and scene, one table per subset, with windows and
+    people per cell."""
+    names = list(report["scenes"])
+    lines = []
+    for subset in SUBSETS:
+        present = [s for s in names if subset in report["scenes"][s]]
+        if not present:
+            continue
+        lines += [f"**{subset}** (ADE / FDE, m; [95 % interval of ADE])", "",
+                  "| method | " + " | ".join(present) + " |",
+                  "|---|" + "---|" * len(present)]
+        for method in BASELINES + CROWD_METHODS:
+            row = []
+            for s in present:
+                m = report["scenes"][s][subset]["methods"].get(method)
+                if not m or m["ade"] is None:
+                    row.append("-")
+                    continue
+                text = f"{m['ade']:.2f} / {m['fde']:.2f}"
+                if m.get("ade_ci95"):  # the mean over scenes has none
+                    text += f" [{m['ade_ci95'][0]:.2f}, {m['ade_ci95'][1]:.2f}]"
+                row.append(text)
+            lines.append(f"| {method} | " + " | ".join(row) + " |")
+        lines.append("| windows (people) | " + " | ".join(
+            f"{report['scenes'][s][subset]['n_windows']} "
+            f"({report['scenes'][s][subset]['n_people']})" for s in present) + " |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def run_field(args) -> int:
+    """``realdata --protocol field``: write ``OUT/realdata.json`` and print the tables."""
+    t_start = time.perf_counter()
+
+    def log(message):
+        sys.stderr.write(f"[realdata field {time.perf_counter() - t_start:6.1f} s] "
+                         f"{message}\n")
+
+    report = field_report(Path(args.data), args.test_scene, args.seed,
+                          crowd=not getattr(args, "no_crowd", False), log=log)
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "realdata.json", "w", encoding="utf-8") as fh:
+        json.dump(report, fh, indent=1)
+        fh.write("\n")
+    sys.stdout.write(format_field_table(report))
+    log(f"wrote {out_dir / 'realdata.json'}")
+    return 0
