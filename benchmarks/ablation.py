@@ -16,6 +16,8 @@ from typing import Any
 from policies.registry import PAPER_PREFIX
 from policies.spec import OPTION_SEPARATOR, split_entry
 
+from .runspec import parse_only
+
 # Each addition of this project to the paper's process, and the options that switch it off
 # (docs/design.md explains each). The trunk partner frame cannot be switched back this way: the
 # reference agents need a library built in the reference frame (docs/method.md, section 2).
@@ -65,14 +67,8 @@ DEFAULT_GROUP_KEYS: tuple[str, ...] = tuple(group_key(*g) for g in DEFAULT_GROUP
 
 def default_groups(only: str | None) -> list[tuple[str, str, dict[str, Any]]]:
     """The default groups named in ``only`` (comma-separated keys), or all of them; a
-    ``ValueError`` names an unknown key and the known ones."""
-    if not only:
-        return list(DEFAULT_GROUPS)
-    wanted = [k.strip() for k in only.split(",") if k.strip()]
-    unknown = [k for k in wanted if k not in DEFAULT_GROUP_KEYS]
-    if unknown or not wanted:
-        raise ValueError(f"--only: unknown group(s) {unknown}; choose from "
-                         f"{', '.join(DEFAULT_GROUP_KEYS)}")
+    ``BenchmarkError`` names an unknown key and the known ones."""
+    wanted = parse_only(only, DEFAULT_GROUP_KEYS)
     return [g for g in DEFAULT_GROUPS if group_key(*g) in wanted]
 
 

@@ -26,7 +26,7 @@ from typing import Any
 from policies.registry import MAX_LEVEL
 
 from .ablation import paper_spec
-from .runspec import BenchmarkError, RunSpec
+from .runspec import RunSpec, parse_only
 
 GROUPS: tuple[str, ...] = ("cases", "levels", "figure7", "estimation", "six")
 LEVELS = range(MAX_LEVEL + 1)
@@ -250,14 +250,7 @@ class Plan:
 
 
 def parse_groups(text: str | None) -> list[str]:
-    if not text:
-        return list(GROUPS)
-    groups = [g.strip() for g in text.split(",") if g.strip()]
-    unknown = [g for g in groups if g not in GROUPS]
-    if unknown or not groups:
-        raise BenchmarkError(f"--only: unknown group(s) {unknown}; choose from "
-                             f"{', '.join(GROUPS)}")
-    return list(dict.fromkeys(groups))
+    return parse_only(text, GROUPS)
 
 
 def plan(episodes: int, seed: int = 0, max_cycles: int | None = None,

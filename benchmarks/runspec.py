@@ -6,6 +6,7 @@ Episode ``i`` of a run with seed ``S`` always uses the environment seed :func:`e
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -131,6 +132,19 @@ def check_run(spec: RunSpec) -> CheckedRun:
         raise BenchmarkError(f"policies {spec.policies!r}: building a policy called "
                              f"sys.exit({exc.code!r})") from None
     return CheckedRun(spec, agents, tuple(entries))
+
+
+def parse_only(text: str | None, known: Sequence[str]) -> list[str]:
+    """The names of ``--only A,B`` (every known name when it is not given), in the order given
+    and once each; a :class:`BenchmarkError` names the unknown ones and the known ones."""
+    if not text:
+        return list(known)
+    wanted = [k.strip() for k in text.split(",") if k.strip()]
+    unknown = [k for k in wanted if k not in known]
+    if unknown or not wanted:
+        raise BenchmarkError(f"--only: unknown group(s) {unknown}; choose from "
+                             f"{', '.join(known)}")
+    return list(dict.fromkeys(wanted))
 
 
 def one_line(exc: BaseException) -> str:

@@ -14,10 +14,8 @@ from .perception import Perception
 from .state_vector import wrap_angle
 
 
-class NeighbourInfo(TypedDict):
-    """A walker within the sensing radius, as ``info["neighbours"][name]`` describes it: what
-    the observing walker could perceive of it. Its start, goal and preferred speed are its own
-    intentions and are not here (``state()`` holds the goals, for centralised critics)."""
+class WalkerKinematics(TypedDict):
+    """What anyone can see of a walker: its pose, its motion and its body."""
 
     position: np.ndarray
     """(2,) world position, m."""
@@ -31,25 +29,20 @@ class NeighbourInfo(TypedDict):
     """(3,) (forward m/s, lateral m/s, yaw rate rad/s) in its own trunk frame."""
     joints: np.ndarray
     """(20,) joint angles of :data:`gait.JOINT_NAMES`, rad."""
+
+
+class NeighbourInfo(WalkerKinematics):
+    """A walker within the sensing radius, as ``info["neighbours"][name]`` describes it: what
+    the observing walker could perceive of it. Its start, goal and preferred speed are its own
+    intentions and are not here (``state()`` holds the goals, for centralised critics)."""
+
     state_vector: np.ndarray
     """(26,) its paper state vector with the observing walker as its partner (trunk frame)."""
 
 
-class WalkerInfo(TypedDict):
+class WalkerInfo(WalkerKinematics):
     """``infos[agent]``: the walker itself, its target and the walkers it senses."""
 
-    position: np.ndarray
-    """(2,) world position, m."""
-    heading: float
-    """World heading, rad in (-pi, pi]."""
-    velocity: np.ndarray
-    """(2,) world velocity, m/s."""
-    yaw_rate: float
-    """rad/s, counter-clockwise positive."""
-    trunk_velocity: np.ndarray
-    """(3,) (forward m/s, lateral m/s, yaw rate rad/s) in its trunk frame."""
-    joints: np.ndarray
-    """(20,) joint angles of :data:`gait.JOINT_NAMES`, rad."""
     start: np.ndarray
     """(2,) start, m."""
     goal: np.ndarray
