@@ -18,11 +18,11 @@ from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
 from .lifecycle import ResetNeeded, check_seed, require_reset
 from .observations import neighbours_from_distances, neighbours_from_pairs, observation_bounds
-from .perception import nobody_seen, pair_radius, perceive
+from .perception import nobody_seen, pair_radius, perceive, trunk_velocities
 from .physics import GRID_MIN_AGENTS, CrowdPhysics
 from .rewards import RewardWeights, step_rewards
 from .scenarios import make_scenario
-from .state_vector import NO_PARTNER, partner_reference, rotate_to_frame, to_frame, wrap_angle
+from .state_vector import NO_PARTNER, partner_reference, rotate_to_frame, wrap_angle
 
 __all__ = ["DEFAULTS", "RENDER_EVERY", "CrowdParallelEnv", "ResetNeeded", "agent_names"]
 
@@ -199,7 +199,7 @@ class CrowdParallelEnv(ParallelEnv):
         self._new_collisions: dict[int, list[int]] = {}  # walker -> those it hit this step
         self._nobody = nobody_seen(n)
         ph = self._physics
-        self._trunk = self._trunk_velocity()
+        self._trunk = trunk_velocities(self._physics)
         self._dist_goal = np.hypot(*(self._goals - ph.positions).T)
         self._perceive()
         self._joints = joint_angles(self._phase, self._trunk, np.zeros(n), self._neck_yaw())
@@ -214,12 +214,6 @@ class CrowdParallelEnv(ParallelEnv):
 
     def _pair_radius(self) -> float:
         return pair_radius(self.sensing_radius, self.config["personal_space"])
-
-    def _trunk_velocity(self) -> np.ndarray:
-        """:func:`state_vector.trunk_velocity` of every walker, from the physics' rotation."""
-        ph = self._physics
-        return np.concatenate([to_frame(ph.velocities, ph.rotation), ph.yaw_rates[:, None]],
-                              axis=1)
 
     def _perceive(self) -> None:
         self._perception = perceive(self._physics, self.sensing_radius,
@@ -313,7 +307,7 @@ class CrowdParallelEnv(ParallelEnv):
             self._collisions[i] += 1
             self._collisions[j] += 1
 
-        self._trunk = self._trunk_velocity()
+        self._trunk = trunk_velocities(self._physics)
         to_goal = self._goals - ph.positions
         dist_goal = np.hypot(to_goal[:, 0], to_goal[:, 1])
         self._dist_goal = dist_goal if len(ph.live) == n else np.where(ph.alive, dist_goal,

@@ -138,3 +138,10 @@ def world_perception(perception: Perception, rows: slice) -> Perception:
                       np.where(targets >= 0, targets - base, -1), perception.target_times[rows],
                       perception.has_target[rows], perception.neck[rows],
                       perception.target_trunk[rows])
+
+
+def trunk_velocities(physics) -> np.ndarray:
+    """:func:`state_vector.trunk_velocity` of every walker of ``physics`` (one world or a
+    batch), from the rotation it already holds."""
+    return np.concatenate([to_frame(physics.velocities, physics.rotation),
+                           physics.yaw_rates[:, None]], axis=1)

@@ -28,11 +28,11 @@ from .crowd_env import agent_names
 from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
 from .observations import neighbours_from_pairs, neighbours_in_worlds, observation_bounds
-from .perception import nobody_seen, pair_radius, perceive, world_perception
+from .perception import nobody_seen, pair_radius, perceive, trunk_velocities, world_perception
 from .physics import GRID_MIN_AGENTS
 from .rewards import RewardWeights, step_rewards
 from .scenarios import make_scenario
-from .state_vector import NO_PARTNER, partner_reference, rotate_to_frame, to_frame
+from .state_vector import NO_PARTNER, partner_reference, rotate_to_frame
 
 __all__ = ["CrowdVectorEnv"]
 
@@ -190,7 +190,7 @@ class CrowdVectorEnv:
         worlds), and their observations."""
         ph = self._physics
         ph.refresh()
-        trunk = self._trunk_velocity()
+        trunk = trunk_velocities(self._physics)
         self._trunk[rows] = trunk[rows]
         to_goal = self._goals[rows] - ph.positions[rows]
         self._dist_goal[rows] = np.hypot(to_goal[:, 0], to_goal[:, 1])
@@ -200,11 +200,6 @@ class CrowdVectorEnv:
         return self._observations(rows)
 
     # -- what the walkers perceive and observe -----------------------------------------------
-    def _trunk_velocity(self) -> np.ndarray:
-        ph = self._physics
-        return np.concatenate([to_frame(ph.velocities, ph.rotation), ph.yaw_rates[:, None]],
-                              axis=1)
-
     def _perceive(self) -> None:
         self._perception = perceive(self._physics, self.sensing_radius,
                                     self.config["target_horizon"], self._nobody)
@@ -301,7 +296,7 @@ class CrowdVectorEnv:
             hits_now = np.bincount(np.array(contacts).ravel(), minlength=total)
             self._collisions += hits_now
             new_hits += hits_now
-        self._trunk = self._trunk_velocity()
+        self._trunk = trunk_velocities(self._physics)
         to_goal = self._goals - ph.positions
         dist_goal = np.hypot(to_goal[:, 0], to_goal[:, 1])
         self._dist_goal = dist_goal if live.size == total else np.where(ph.alive, dist_goal,
