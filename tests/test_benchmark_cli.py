@@ -112,7 +112,8 @@ def test_help_texts():
       "straight,orca"], "2 entries for 6 agents"),
     (["paper", "--only", "levels,everything"], "unknown group"),
     (["run", "--scenario", "head_on", "--policies", "level:2?candidatez=1"],
-     "unknown option(s) ['candidatez']; valid keys: ['candidates', 'clearance', 'commitment'"),
+     # the valid keys listed, 'candidates' among them (their full list grows with the policy)
+     ("unknown option(s) ['candidatez']; valid keys: [", "'candidates', 'clearance'")),
     (["run", "--scenario", "head_on", "--policies", "estimating?estimator=psychic"],
      "estimating?estimator=psychic"),
     (["ablate", "--only", "head_on_1_0,everywhere"], "unknown group(s) ['everywhere']"),
@@ -129,7 +130,8 @@ def test_bad_arguments_end_with_one_line_and_status_2(tmp_path, args, message):
     r = bench(*args, *extra, check=False, timeout=60)
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and r.stderr.startswith("recursive-crowd-bench"), r.stderr
-    assert message in r.stderr
+    for fragment in (message,) if isinstance(message, str) else message:
+        assert fragment in r.stderr
     assert r.stdout == ""
     assert not out.exists()  # nothing was started
 
