@@ -216,16 +216,24 @@ def compare(args, argv) -> int:
         write_json(out / "config.json", config)
     lost = _execute(args, states, "compare", out)
     text, data = compare_report(states)
-    (out / "compare.md").write_text(text + "\n")
-    write_json(out / "compare.json", data)
-    print(text.split("\n## Definitions")[0].rstrip())
-    print(f"\nresults: {out}")
+    _publish(out, "compare", text, data)
     if not args.no_plots:
         from .plots import plot_compare
 
         for path in plot_compare(out, n_episodes=args.plot_episodes):
             print(f"plot: {path}")
     return _finish(lost, states, "compare", out)
+
+
+def _publish(out: Path, stem: str, text: str, data: Any, upto: str = "## Definitions") -> None:
+    """Write a command's table as ``stem.md`` and ``stem.json`` and print it to the terminal,
+    up to its ``upto`` section (the definitions stay in the file)."""
+    from .provenance import write_json
+
+    (out / f"{stem}.md").write_text(text + "\n")
+    write_json(out / f"{stem}.json", data)
+    print(text.split(f"\n{upto}")[0].rstrip())
+    print(f"\nresults: {out}")
 
 
 # -- paper --------------------------------------------------------------------------------------
@@ -276,10 +284,7 @@ def paper(args, argv) -> int:
     lost = _execute(args, states, "paper", out)
     summaries = {s.directory.name: s.summary for s in states}
     text, data = report(plan, summaries)
-    (out / "paper.md").write_text(text + "\n")
-    write_json(out / "paper.json", data)
-    print(text.split("\n## Definitions")[0].rstrip())
-    print(f"\nresults: {out}")
+    _publish(out, "paper", text, data)
     if not args.no_plots:
         for path in plot_paper(out, n_episodes=args.plot_episodes):
             print(f"plot: {path}")
@@ -350,10 +355,7 @@ def ablate(args, argv) -> int:
                                    "latency": reasoning_latency(states[row["run"]].episodes)}
                                   for row in g["rows"]]} for g in config["groups"]]
     text, data = report(groups_done, config["episodes"], config["seed"])
-    (out / "ablation.md").write_text(text + "\n")
-    write_json(out / "ablation.json", data)
-    print(text.split("\n## Configurations")[0].rstrip())
-    print(f"\nresults: {out}")
+    _publish(out, "ablation", text, data, upto="## Configurations")
     return _finish(lost, list(states.values()), "ablate", out)
 
 
