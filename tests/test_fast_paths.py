@@ -436,4 +436,8 @@ def test_perf_quick_smoke(tmp_path):
     assert data["kernel"]["recognise_equals_argmax"]
     assert data["decision"]["same_decision"]
     assert "hmmlearn" not in data["startup"]["heavy_modules_imported"]
+    # decisions that weighed one and two partners, each timed
+    rows = {r["partners"]: r for r in data["partners"]["by_partners"]}
+    assert {1, 2} <= set(rows) and all(rows[n]["decisions"] > 0 for n in (1, 2))
+    assert "decision time against partners" in proc.stdout
     assert "| target |" in proc.stdout

@@ -180,6 +180,14 @@ def format_report(res: dict[str, Any]) -> str:
         lines.append(f"  forward = {k['forward_over_gemm']:.2f}x GEMM; hmmlearn loop = "
                      f"{k['hmmlearn_over_forward']:.0f}x forward; max rel diff vs hmmlearn "
                      f"{k['forward_vs_hmmlearn_max_rel_diff']:.1e}")
+    pa = res.get("partners")
+    if pa:
+        lines += ["", f"decision time against partners, {pa['policy']} in circles of "
+                  + ", ".join(str(r["walkers"]) for r in pa["by_circle"])
+                  + f" walkers (load {pa['load_average']}):",
+                  f"  {'partners':>10}{'decisions':>11}{'median ms':>11}{'p95 ms':>10}"]
+        lines += [f"  {r['partners']:>10}{r['decisions']:>11}{r['median_ms']:>11.2f}"
+                  f"{r['p95_ms']:>10.2f}" for r in pa["by_partners"]]
     lines += ["", "| target | value | baseline | ratio | goal | met |",
               "|---|---:|---:|---:|---|---|"]
     for t in res["targets"]:
