@@ -175,9 +175,14 @@ def compact_record(record, stride: int = RECORD_STRIDE) -> dict[str, Any]:
         collisions.append([int(step), a, b, round(float(mid[0]), 3), round(float(mid[1]), 3)])
     decisions: dict[str, list[dict[str, Any]]] = {}
     predicted: list[dict[str, Any]] = []
+    partner_view: dict[str, Any] | None = None
     for agent, items in record.decisions.items():
         kept, last, seen = [], None, set()
         for d in items:
+            view = _partner_view(agent, d, index)
+            if view is not None and (partner_view is None or
+                                     len(view["partners"]) > len(partner_view["partners"])):
+                partner_view = view
             small = {k: v for k, v in d.items() if _small(v)}
             key = {k: v for k, v in small.items() if k != "step"}
             if key != last:
@@ -207,7 +212,36 @@ def compact_record(record, stride: int = RECORD_STRIDE) -> dict[str, Any]:
         "truncated": bool(record.truncated),
         "decisions": decisions,
         "predicted": predicted,
+        "partner_view": partner_view,
     }
+
+
+def _partner_view(agent: str, decision: dict[str, Any],
+                  index: dict[str, int]) -> dict[str, Any] | None:
+    """The partners a decision weighed (``attention="all"`` explanations list them), with
+    their predicted levels and paths; None if it lists none readable. A policy's
+    ``partners`` field is free-form, so entries that are not a known walker with a finite
+    path are left out rather than trusted."""
+    partners = decision.get("partners")
+    if not isinstance(partners, (list, tuple)) or not partners:
+        return None
+    kept = []
+    for p in partners:
+        if not isinstance(p, dict) or p.get("name") not in index:
+            continue
+        try:
+            path = np.asarray(p.get("path"), dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            continue
+        if path.ndim != 2 or path.shape[1] < 2 or not len(path) or \
+                not np.all(np.isfinite(path)):
+            continue
+        level = p.get("level")
+        kept.append({"name": p["name"], "level": level if isinstance(level, int) else None,
+                     "path": np.round(path[:, :2], 3).tolist()})
+    if not kept:
+        return None
+    return {"agent": agent, "step": decision.get("step"), "partners": kept}
 
 
 def _small(value) -> bool:

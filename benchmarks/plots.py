@@ -43,7 +43,9 @@ def chosen_episodes(episodes: dict[int, dict[str, Any]], n: int = 2) -> list[int
 def trajectory_png(episode: dict[str, Any], path: Path, title: str | None = None,
                    labels: Sequence[str] | None = None) -> Path:
     """One episode's paths (open circles every 0.1 s), goals, contacts, and the paths
-    walkers predicted for their targets (filled circles, in the predicted walker's colour)."""
+    walkers predicted for their targets (filled circles, in the predicted walker's colour);
+    where walkers attended to several partners, also the partners' predicted paths of the
+    decision that weighed the most of them, named in the title."""
     from recursive_crowd_env.rendering import save_paths_png
 
     record = episode["record"]
@@ -52,6 +54,17 @@ def trajectory_png(episode: dict[str, Any], path: Path, title: str | None = None
     active = np.asarray(record["active"], dtype=bool)
     predicted = [(agents.index(p["target"]), np.asarray(p["path"], dtype=float))
                  for p in record.get("predicted", ()) if p.get("target") in agents]
+    view = record.get("partner_view")
+    if view:
+        # The decision that weighed the most partners: each partner's predicted path as the
+        # deciding walker saw it, so the plot shows why it chose what it chose.
+        predicted += [(agents.index(p["name"]), np.asarray(p["path"], dtype=float))
+                      for p in view["partners"] if p["name"] in agents]
+        dt = float(record.get("dt", 0.01))
+        when = f" at {view['step'] * dt:.1f} s" if isinstance(view.get("step"), int) else ""
+        note = (f"partners of {view['agent']}{when}: "
+                + ", ".join(f"{p['name']} (level {p['level']})" for p in view["partners"]))
+        title = wrap_title(note) if not title else f"{title}\n{wrap_title(note)}"
     if labels is None:
         names = record.get("policy_names", {})
         labels = [f"{a} ({names.get(a, '?')})" for a in agents]

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 import recursive_crowd_env
+from benchmarks.episode import compact_record
+from benchmarks.plots import trajectory_png
 from policies.partners import extend, fixed_plan, select_partners
 from policies.prediction import integrate_plan, straight_line
 from policies.recursive import RecursiveLevelPolicy
@@ -70,3 +72,26 @@ def test_explanation_lists_every_partner_with_its_level_and_path():
             assert partner["level"] in (0, 1)
             assert len(partner["path"]) == 15 and len(partner["path"][0]) == 2
             assert partner["responds_to"] is None or isinstance(partner["responds_to"], str)
+
+
+def test_episode_plot_draws_the_partners_of_the_decision_that_weighed_most(tmp_path):
+    record = _episode("circle", "level:2?attention=all", 0, max_cycles=500,
+                      scenario_kwargs={"n_agents": 6})
+    most = max(len(d.get("partners") or ()) for ds in record.decisions.values() for d in ds)
+    compact = compact_record(record)
+    view = compact["partner_view"]
+    assert most >= 2 and len(view["partners"]) == most
+    assert view["agent"] in record.agents and isinstance(view["step"], int)
+    assert all(p["name"] in record.agents and len(p["path"]) == 15 for p in view["partners"])
+    png = trajectory_png({"record": compact}, tmp_path / "episode.png", title="circle")
+    assert png.stat().st_size > 0
+    # a policy's free-form partners field with unusable entries is left out, never trusted
+    record.decisions["walker_0"].append({"step": 1, "partners": [
+        {"name": "nobody", "path": [[0, 0]]}, {"name": "walker_1", "path": [[float("nan"), 0]]},
+        "junk"]})
+    assert compact_record(record)["partner_view"] == view
+
+
+def test_single_target_records_have_no_partner_view():
+    record = _episode("head_on", "level:1,level:0", 0)
+    assert compact_record(record)["partner_view"] is None
