@@ -8,7 +8,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3 import PPO  # noqa: E402
 
-from recursive_crowd_env.vector_sb3 import CrowdSB3VecEnv  # noqa: E402
+from recursive_crowd_env.vector_sb3 import CrowdMixSB3VecEnv, CrowdSB3VecEnv  # noqa: E402
 
 
 def test_sb3_vec_env_behaves_as_a_vec_env():
@@ -37,6 +37,7 @@ def test_sb3_vec_env_behaves_as_a_vec_env():
             if "episode" in infos[k]:
                 episodes += 1
                 assert infos[k]["episode"]["l"] >= 1
+                assert isinstance(infos[k]["collisions"], int) and infos[k]["collisions"] >= 0
     assert episodes >= 6  # every slot finished at least one episode (80 steps each)
     assert venv.get_attr("n_agents") == [2] * 6 and venv.env_is_wrapped(object) == [False] * 6
     venv.close()
@@ -71,3 +72,49 @@ def test_ppo_learns_on_the_sb3_adapter():
                 seed=0, verbose=0)
     model.learn(total_timesteps=256)
     assert model.num_timesteps >= 256
+
+
+def mixed(max_cycles=80):
+    return CrowdMixSB3VecEnv([
+        CrowdSB3VecEnv(2, scenario="head_on", observation="extended", max_cycles=max_cycles),
+        CrowdSB3VecEnv(1, scenario="random", scenario_kwargs={"n_agents": 5},
+                       observation="extended", max_cycles=max_cycles)])
+
+
+def test_mix_of_groups_is_one_vec_env():
+    """Entries follow the groups in order; a seed gives every world its own layout and the
+    same seed the same layouts; actions go to their own group's walkers."""
+    venv = mixed()
+    assert venv.num_envs == 9 and venv.group_names == ["head_on:2", "random:5"]
+    assert venv.starts.tolist() == [0, 4, 9]
+    assert venv.get_attr("n_agents") == [2] * 4 + [5] * 5
+    venv.seed(7)
+    obs = venv.reset()
+    assert obs.shape == (9, *venv.observation_space.shape) and len(venv.reset_infos) == 9
+    assert venv.groups[1].batch._rngs[0] is not venv.groups[0].batch._rngs[0]
+    venv.seed(7)
+    assert np.array_equal(venv.reset(), obs)
+    alone = CrowdSB3VecEnv(1, scenario="random", scenario_kwargs={"n_agents": 5},
+                           observation="extended", max_cycles=80)
+    alone.seed(7 + 4)  # the second group's seed: the mix's seed plus its first entry
+    assert np.array_equal(alone.reset(), obs[4:])
+    actions = np.zeros((9, 3), np.float32)
+    actions[4:, 0] = 1.0  # only the crowd walks
+    for _ in range(5):
+        step = venv.step(actions)
+        alone_step = alone.step(actions[4:])
+    assert np.array_equal(step[0][4:], alone_step[0])
+    assert np.array_equal(step[1][4:], alone_step[1])
+    with pytest.raises(ValueError, match="same observation"):
+        CrowdMixSB3VecEnv([CrowdSB3VecEnv(1, scenario="head_on"),
+                           CrowdSB3VecEnv(1, scenario="head_on", observation="extended")])
+    with pytest.raises(ValueError, match=r"expected \(9, 3\)"):
+        venv.step_async(np.zeros((4, 3)))
+
+
+def test_ppo_learns_on_the_mix():
+    venv = mixed(max_cycles=20)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=72, n_epochs=1, device="cpu",
+                seed=0, verbose=0)
+    model.learn(total_timesteps=300)
+    assert model.num_timesteps >= 300 and len(model.ep_info_buffer) > 0
