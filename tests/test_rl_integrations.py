@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -145,7 +146,7 @@ def test_rllib_export_gives_the_torch_module_actions(tmp_path, share):
     assert policy.repeat == 10
 
 
-SCRIPTS = ["sb3_single", "sb3_shared",
+SCRIPTS = ["sb3_single", "sb3_shared", "ppo_crowd",
            pytest.param("rllib_mappo", marks=pytest.mark.skipif(
                not __import__("importlib").util.find_spec("ray"), reason="ray not installed"))]
 
@@ -154,10 +155,14 @@ SCRIPTS = ["sb3_single", "sb3_shared",
 def test_smoke_run_saves_a_policy_the_benchmark_loads(script, tmp_path):
     out = tmp_path / script
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    started = time.perf_counter()
     result = subprocess.run([sys.executable, "-m", f"benchmarks.train.{script}", "--smoke",
                              "--seed", "3", "--out", str(out)], cwd=ROOT, env=env,
                             capture_output=True, text=True, timeout=240)
+    elapsed = time.perf_counter() - started
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    if script == "ppo_crowd":  # the batched trainer's smoke run is a quick check, by promise
+        assert elapsed < 60, f"--smoke took {elapsed:.0f} s"
     assert (out / "curve.png").stat().st_size > 0
     train = json.loads((out / "train.json").read_text())
     assert train["smoke"] and train["seed"] == 3 and train["timesteps"] > 0

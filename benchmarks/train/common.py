@@ -38,7 +38,8 @@ DEFAULT_NEIGHBOURS = 1  # the training scenarios have two walkers: more slots wo
 # -- arguments ---------------------------------------------------------------------------------
 
 def base_parser(description: str, default_timesteps: int, default_out: str,
-                default_crowd: str | None = "estimating") -> argparse.ArgumentParser:
+                default_crowd: str | None = "estimating",
+                scenario_option: bool = True) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description,
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--timesteps", type=positive_int, default=default_timesteps,
@@ -54,9 +55,10 @@ def base_parser(description: str, default_timesteps: int, default_out: str,
     p.add_argument("--smoke", action="store_true",
                    help="a tiny run that finishes in seconds: checks the pipeline, learns "
                         "nothing")
-    p.add_argument("--scenario", action="append", default=None, metavar="NAME",
-                   help=f"training scenario (repeat for several; default "
-                        f"{' and '.join(DEFAULT_SCENARIOS)})")
+    if scenario_option:
+        p.add_argument("--scenario", action="append", default=None, metavar="NAME",
+                       help=f"training scenario (repeat for several; default "
+                            f"{' and '.join(DEFAULT_SCENARIOS)})")
     if default_crowd is not None:
         p.add_argument("--crowd", default=default_crowd, metavar="SPEC",
                        help="policy SPEC of the other walkers")
@@ -288,7 +290,8 @@ def export_sb3(model, vec_normalize, path: Path, *, n_neighbours: int, action_re
 
 
 def save_sb3_run(model, venv, args, curve, training: dict[str, Any], title: str,
-                 check_scenario: str, unit: str, wall: float) -> dict[str, Any]:
+                 check_scenario: str, unit: str, wall: float,
+                 success_label: str = "goal reached, last 100 episodes") -> dict[str, Any]:
     """Save a finished SB3 run: the model and its normalisation, the numpy actor
     (``policy.npz``), the training curve, one check episode and ``train.json``."""
     out = args.out
@@ -297,7 +300,7 @@ def save_sb3_run(model, venv, args, curve, training: dict[str, Any], title: str,
     venv.save(str(out / "vecnormalize.pkl"))
     npz = export_sb3(model, venv, out / "policy.npz", n_neighbours=args.n_neighbours,
                      action_repeat=args.action_repeat, training=training)
-    files = curve.write(out, title)
+    files = curve.write(out, title, success_label)
     check = drive_episode(npz, scenario=check_scenario, max_cycles=training["max_cycles"])
     summary = {**training, "curve": curve.rows, "check_episode": check}
     write_json(out / "train.json", summary)
@@ -334,7 +337,8 @@ class Curve:
                           "episode_return": _float(episode_return),
                           "success": _float(success), "episodes": episodes})
 
-    def write(self, out: Path, title: str) -> list[Path]:
+    def write(self, out: Path, title: str,
+              success_label: str = "goal reached, last 100 episodes") -> list[Path]:
         out.mkdir(parents=True, exist_ok=True)
         csv_path = out / "curve.csv"
         with open(csv_path, "w", newline="") as fh:
@@ -342,7 +346,7 @@ class Curve:
                                                     "success", "episodes"])
             writer.writeheader()
             writer.writerows(self.rows)
-        return [csv_path, plot_curve(self.rows, out / "curve.png", title)]
+        return [csv_path, plot_curve(self.rows, out / "curve.png", title, success_label)]
 
 
 def _float(value) -> float | None:
@@ -352,7 +356,8 @@ def _float(value) -> float | None:
     return value if np.isfinite(value) else None
 
 
-def plot_curve(rows: Sequence[dict[str, Any]], path: Path, title: str) -> Path:
+def plot_curve(rows: Sequence[dict[str, Any]], path: Path, title: str,
+               success_label: str = "goal reached, last 100 episodes") -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -367,9 +372,9 @@ def plot_curve(rows: Sequence[dict[str, Any]], path: Path, title: str) -> Path:
     ax.set_ylabel("episode return, last 100 episodes", color="tab:blue")
     if not np.all(np.isnan(succ)):
         ax2 = ax.twinx()
-        ax2.plot(t, succ, color="tab:green", marker=".", label="goal reached")
+        ax2.plot(t, succ, color="tab:green", marker=".", label=success_label)
         ax2.set_ylim(-0.05, 1.05)
-        ax2.set_ylabel("goal reached, last 100 episodes", color="tab:green")
+        ax2.set_ylabel(success_label, color="tab:green")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()
