@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -270,3 +271,16 @@ def load_learned_policy(path: str | Path) -> LearnedPolicy:
     ``learned:<file name>``; ``ValueError`` naming the file if it cannot be used."""
     mlp, spec = read_mlp_npz(path)
     return LearnedPolicy(mlp, spec, name=f"learned:{Path(path).name}")
+
+
+SHIPPED_PPO = "data/ppo/policy.npz"
+"""The crowd policy the package ships, relative to the ``policies`` package: PPO with
+parameter sharing on a mix of scenarios (``benchmarks.train.ppo_crowd``; docs/training.md)."""
+
+
+def shipped_ppo_policy() -> LearnedPolicy:
+    """The shipped crowd policy (SPEC ``ppo``), read with numpy alone."""
+    path = resources.files("policies").joinpath(SHIPPED_PPO)
+    with resources.as_file(path) as file:
+        mlp, spec = read_mlp_npz(file)
+    return LearnedPolicy(mlp, spec, name="ppo")

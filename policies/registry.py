@@ -2,6 +2,7 @@
 
 Entries: ``straight``, ``level:K`` (K = 0..4), ``estimating`` (the paper's threshold estimator),
 ``estimating:bayes`` (the probabilistic one), the baselines ``social_force`` and ``orca``,
+``ppo`` (the crowd policy the package ships, trained by ``benchmarks.train.ppo_crowd``),
 ``learned:PATH`` (a model saved by the training scripts) and ``module:callable`` for any user
 policy: a factory called with no arguments that returns an object with the policy interface.
 ``paper:level:K`` and ``paper:estimating`` are the reference policies as the paper publishes
@@ -20,7 +21,7 @@ from .base import Policy
 from .levels import MAX_LEVEL
 from .spec import OPTION_SEPARATOR, check_keys, split_entry
 
-NAMED = ("straight", "social_force", "orca", "estimating", "estimating:bayes")
+NAMED = ("straight", "social_force", "orca", "estimating", "estimating:bayes", "ppo")
 PAPER_PREFIX = "paper:"
 
 PAPER_LEVEL_OPTIONS: dict[str, Any] = {
@@ -61,6 +62,9 @@ def _named(name: str) -> tuple[Callable[..., Policy], dict[str, Any], list, tupl
     if not paper and base == "orca":
         from .baselines import OrcaPolicy
         return OrcaPolicy, {}, [OrcaPolicy], ()
+    if not paper and base == "ppo":
+        from .learned import shipped_ppo_policy
+        return shipped_ppo_policy, {}, [shipped_ppo_policy], ()
     if base in ("estimating", "estimating:threshold", "estimating:bayes"):
         from .estimating import LevelEstimatingPolicy
         from .recursive import RecursiveLevelPolicy

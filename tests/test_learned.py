@@ -210,3 +210,27 @@ def test_loading_and_acting_need_no_torch(model):
             "bad = [m for m in ('torch', 'stable_baselines3', 'ray') if m in sys.modules]\n"
             "assert not bad, bad\n")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
+
+
+def test_shipped_ppo_loads_and_drives_walkers_without_torch():
+    """``ppo`` is the packaged crowd policy: it loads by name and drives every walker of an
+    episode with torch, Stable-Baselines3 and Ray unimportable."""
+    code = ("import sys\n"
+            "for m in ('torch', 'stable_baselines3', 'ray'):\n"
+            "    sys.modules[m] = None  # any import of them raises ImportError\n"
+            "import numpy as np\n"
+            "from policies.registry import make_policy, parse_spec\n"
+            "from policies.rollout import run_episode\n"
+            "from recursive_crowd_env import parallel_env\n"
+            "env = parallel_env(scenario='six_agents', max_cycles=200)\n"
+            "entries = parse_spec('ppo', len(env.possible_agents))\n"
+            "policies = {a: make_policy(e) for a, e in zip(env.possible_agents, entries)}\n"
+            "assert {p.name for p in policies.values()} == {'ppo'}\n"
+            "record = run_episode(env, policies, seed=5)\n"
+            "assert record.error is None and record.steps > 0\n"
+            "acted = record.actions[record.active[:-1]]\n"
+            "assert np.isfinite(acted).all() and np.abs(acted).sum() > 0\n"
+            "training = policies['walker_0'].spec['training']\n"
+            "assert training['script'] == 'benchmarks.train.ppo_crowd', training\n"
+            "assert not training['smoke'], 'the shipped policy is a smoke run'\n")
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
