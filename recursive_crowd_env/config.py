@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from . import constants as C
+from .noise import check_observation_noise
 
 DEFAULTS: dict[str, Any] = {
     "scenario": "head_on",
@@ -15,6 +16,7 @@ DEFAULTS: dict[str, Any] = {
     "max_cycles": 2000,
     "goal_radius": 0.3,
     "sensing_radius": C.SENSING_RADIUS,
+    "observation_noise": 0.0,
     "target_horizon": 5.0,
     "partner_frame": "trunk",
     "observation": "paper",
@@ -55,6 +57,10 @@ def check_config(kwargs: dict[str, Any]) -> dict[str, Any]:
                  "personal_space", "arrival_reward"):
         if not isinstance(cfg[name], (int, float)) or not np.isfinite(cfg[name]) or cfg[name] < 0:
             bad(name, "must be a finite number >= 0")
+    try:
+        check_observation_noise(cfg["observation_noise"])
+    except ValueError as exc:
+        raise ValueError(f"keyword argument {exc}") from None
     if cfg["partner_frame"] not in ("trunk", "reference"):
         bad("partner_frame", "must be 'trunk' or 'reference'")
     if cfg["observation"] not in ("paper", "extended"):

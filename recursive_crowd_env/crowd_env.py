@@ -17,6 +17,7 @@ from .config import DEFAULTS, check_config
 from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
 from .lifecycle import ResetNeeded, check_seed, require_reset
+from .noise import ObservationNoise, check_observation_noise
 from .observations import neighbours_from_distances, neighbours_from_pairs, observation_bounds
 from .perception import nobody_seen, pair_radius, perceive, trunk_velocities
 from .physics import GRID_MIN_AGENTS, CrowdPhysics
@@ -102,7 +103,10 @@ class CrowdParallelEnv(ParallelEnv):
 
     ## Arguments
     ``scenario`` (one of ``scenarios.SCENARIOS``) and ``scenario_kwargs`` (its parameters),
-    ``max_cycles`` (steps), ``goal_radius`` (m), ``sensing_radius`` (m), ``target_horizon``
+    ``max_cycles`` (steps), ``goal_radius`` (m), ``sensing_radius`` (m),
+    ``observation_noise`` (position m, or a pair (position m, heading rad): Gaussian tracking
+    errors on what a walker perceives of the others, :mod:`~recursive_crowd_env.noise`; 0, the
+    default, is exact perception, 0.02 m a motion-capture-like tracker), ``target_horizon``
     (s), ``partner_frame``, ``observation``, ``n_neighbours``, the reward weights above,
     ``terminate_on_collision``, ``render_mode`` and ``render_size`` (pixels); defaults in
     :data:`~recursive_crowd_env.config.DEFAULTS`. Unknown names and out-of-range values raise
@@ -145,6 +149,8 @@ class CrowdParallelEnv(ParallelEnv):
         self._trails: list[np.ndarray] = []
         self._frame_due: float | None = None
         self._rewards = RewardWeights.from_config(cfg)
+        self._noise = ObservationNoise(*check_observation_noise(cfg["observation_noise"]))
+        self._perceived = None
 
         self._action_space = gymnasium.spaces.Box(C.ACTION_LOW, C.ACTION_HIGH, dtype=np.float32)
         self._obs_low, self._obs_high = observation_bounds(cfg["observation"],
@@ -180,6 +186,7 @@ class CrowdParallelEnv(ParallelEnv):
         if seed is not None:
             self._np_random = np.random.default_rng(seed)
             self._np_random_seed = seed
+            self._noise.reset(seed)
         layout = self.scenario.layout(self._np_random)
         n = layout.n_agents
         self.layout = layout
@@ -219,6 +226,10 @@ class CrowdParallelEnv(ParallelEnv):
         self._perception = perceive(self._physics, self.sensing_radius,
                                     self.config["target_horizon"], self._nobody)
         self._targets = self._perception.targets
+        if self._noise.active:
+            ph = self._physics
+            self._perceived = self._noise.perceive(self._perception, ph.positions, ph.headings,
+                                                   ph.velocities)
 
     def _sparse(self) -> bool:
         """Whether the extended observation is built from the sensing pairs (linear time) rather
@@ -232,16 +243,22 @@ class CrowdParallelEnv(ParallelEnv):
 
     def _partner_dims(self, idx: np.ndarray | None) -> np.ndarray:
         """The partner dims of the walkers ``idx`` (None: all of them)."""
-        seen = self._perception
+        seen, noisy = self._perception, self._perceived
         if self.config["partner_frame"] == "trunk":
-            return seen.target_trunk if idx is None else seen.target_trunk.take(idx, axis=0)
+            trunk = seen.target_trunk if noisy is None else noisy.target_trunk
+            return trunk if idx is None else trunk.take(idx, axis=0)
         ph = self._physics
         if idx is None:
             idx = self._arange
         has = seen.has_target[idx]
-        j = np.where(has, seen.targets[idx], idx)
+        if noisy is None:
+            j = np.where(has, seen.targets[idx], idx)
+            partner_position, partner_heading = ph.positions[j], ph.headings[j]
+        else:
+            partner_position = noisy.target_positions[idx]
+            partner_heading = noisy.target_headings[idx]
         p = partner_reference(self._starts[idx], self._goals[idx], ph.positions[idx],
-                              ph.positions[j], ph.headings[j])
+                              partner_position, partner_heading)
         return np.where(has[:, None], p, NO_PARTNER)
 
     def _observations(self) -> dict[str, np.ndarray]:
@@ -281,7 +298,7 @@ class CrowdParallelEnv(ParallelEnv):
             preferred_speeds=self._speeds, distance_to_goal=self._dist_goal,
             goal_reached=self._goal_reached, collisions=self._collisions,
             new_collisions=self._new_collisions, perception=self._perception,
-            step=self.num_steps, time=self.num_steps * self.dt)
+            perceived=self._perceived, step=self.num_steps, time=self.num_steps * self.dt)
 
     def _parse_actions(self, actions) -> np.ndarray:
         return commands_from_actions(actions, self.agents, self._index, self._physics.live)

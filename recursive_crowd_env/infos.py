@@ -93,9 +93,11 @@ def walker_infos(*, names: list[str], agents: list[str], physics, trunk: np.ndar
                  preferred_speeds: np.ndarray, distance_to_goal: np.ndarray,
                  goal_reached: np.ndarray, collisions: np.ndarray,
                  new_collisions: dict[int, list[int]], perception: Perception, step: int,
-                 time: float) -> dict[str, WalkerInfo]:
+                 time: float, perceived=None) -> dict[str, WalkerInfo]:
     """The :class:`WalkerInfo` of every live walker ``agents`` (``names``: all possible ones,
-    by index; the arrays hold one row per possible walker)."""
+    by index; the arrays hold one row per possible walker). ``perceived`` (a
+    :class:`~recursive_crowd_env.noise.Perceived`, or None for exact perception) gives the
+    neighbours' positions, headings, velocities and state vectors' partner dims."""
     ph = physics
     live = ph.live
     if not live.size:
@@ -116,12 +118,17 @@ def walker_infos(*, names: list[str], agents: list[str], physics, trunk: np.ndar
     if src.size:
         # The state vector of the neighbour with the walker as its partner.
         rows = block.take(dst, axis=0)
-        vectors = np.concatenate([rows[:, 4:27], perception.seen], axis=1)
+        if perceived is not None:
+            rows[:, 0:2], rows[:, 2:4] = perceived.positions, perceived.velocities
+        seen = perception.seen if perceived is None else perceived.seen
+        vectors = np.concatenate([rows[:, 4:27], seen], axis=1)
         at = (src if every else np.searchsorted(live, src)).tolist()
-        for row, k, (p, v, tv, q, _, _), x in zip(at, dst.tolist(), _row_slices(rows),
-                                                  vectors, strict=True):
+        headings = [heading[k] for k in dst.tolist()] if perceived is None \
+            else perceived.headings.tolist()
+        for row, k, (p, v, tv, q, _, _), x, h in zip(at, dst.tolist(), _row_slices(rows),
+                                                     vectors, headings, strict=True):
             neighbours[row][names[k]] = {
-                "position": p, "heading": heading[k], "velocity": v,
+                "position": p, "heading": h, "velocity": v,
                 "yaw_rate": yaw_rate[k], "trunk_velocity": tv, "joints": q,
                 "state_vector": x}
     if not every:

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import constants as C
 from .batch_physics import BatchPhysics
-from .config import check_config
+from .config import DEFAULTS, check_config
 from .crowd_env import agent_names
 from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
@@ -90,6 +90,9 @@ class CrowdVectorEnv:
         if cfg["render_mode"] is not None:
             raise ValueError("the batched environment does not render; render a parallel_env "
                              "with the same seed instead")
+        if cfg["observation_noise"] != DEFAULTS["observation_noise"]:
+            raise ValueError("the batched environment perceives exactly; observation_noise "
+                             "needs the parallel environment")
         self.config = cfg
         self.render_mode = None
         self.num_envs = int(num_envs)
