@@ -112,6 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
                        metavar="KEY=VALUE",
                        help="scenario parameter (repeatable); VALUE is JSON if it parses "
                             "(n_agents=20, speed_range=[0.9,1.1]), else a string")
+        p.add_argument("--env-arg", type=_scenario_arg, action="append", default=[],
+                       metavar="KEY=VALUE",
+                       help="environment keyword argument (repeatable; JSON VALUE), e.g. "
+                            "observation_noise=[0.02,0.02] or sensing_radius=4")
 
     spec_help = ("comma-separated policies, one per agent in agent order or one for all: "
                  "straight, level:K (0-4), estimating, estimating:bayes, social_force, orca, "

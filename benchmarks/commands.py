@@ -145,7 +145,8 @@ def run(args, argv) -> int:
             raise BenchmarkError("run needs --policies SPEC (or --resume DIR)")
         spec = RunSpec(scenario=args.scenario, policies=args.policies,
                        episodes=args.episodes or DEFAULT_EPISODES, seed=args.seed or 0,
-                       scenario_args=dict(args.scenario_arg), max_cycles=args.max_cycles)
+                       scenario_args=dict(args.scenario_arg), max_cycles=args.max_cycles,
+                       env_args=dict(getattr(args, "env_arg", ()) or ()))
         out = args.out or _default_out("run", _slug(args.scenario))
         checked = check_run(spec)
         hold(out, fresh=True)
@@ -199,7 +200,8 @@ def compare(args, argv) -> int:
             for policies in args.policies:
                 spec = RunSpec(scenario=scenario, policies=policies, episodes=episodes,
                                seed=seed, scenario_args=dict(args.scenario_arg),
-                               max_cycles=args.max_cycles, label=f"{scenario} · {policies}")
+                               max_cycles=args.max_cycles, label=f"{scenario} · {policies}",
+                               env_args=dict(getattr(args, "env_arg", ()) or ()))
                 plans.append(check_run(spec))
         hold(out, fresh=True)
         runs = []

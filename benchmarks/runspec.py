@@ -28,25 +28,30 @@ class RunSpec:
     scenario_args: dict[str, Any] = field(default_factory=dict)
     max_cycles: int | None = None
     label: str | None = None
+    env_args: dict[str, Any] = field(default_factory=dict)
 
     def env_kwargs(self) -> dict[str, Any]:
-        kwargs: dict[str, Any] = {"scenario": self.scenario,
+        kwargs: dict[str, Any] = {**self.env_args, "scenario": self.scenario,
                                   "scenario_kwargs": dict(self.scenario_args) or None}
         if self.max_cycles is not None:
             kwargs["max_cycles"] = int(self.max_cycles)
         return kwargs
 
     def to_dict(self) -> dict[str, Any]:
-        return {"scenario": self.scenario, "scenario_args": dict(self.scenario_args),
-                "policies": self.policies, "episodes": int(self.episodes),
-                "seed": int(self.seed), "max_cycles": self.max_cycles, "label": self.label}
+        out = {"scenario": self.scenario, "scenario_args": dict(self.scenario_args),
+               "policies": self.policies, "episodes": int(self.episodes),
+               "seed": int(self.seed), "max_cycles": self.max_cycles, "label": self.label}
+        if self.env_args:  # only when given: configs of runs without any stay as they were
+            out["env_args"] = dict(self.env_args)
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSpec:
         return cls(scenario=data["scenario"], policies=data["policies"],
                    episodes=int(data["episodes"]), seed=int(data["seed"]),
                    scenario_args=dict(data.get("scenario_args") or {}),
-                   max_cycles=data.get("max_cycles"), label=data.get("label"))
+                   max_cycles=data.get("max_cycles"), label=data.get("label"),
+                   env_args=dict(data.get("env_args") or {}))
 
     def with_episodes(self, episodes: int) -> RunSpec:
         """The same run with another number of episodes (the seeds of the first stay)."""

@@ -24,7 +24,13 @@ from .metrics import (
 )
 from .runspec import RunSpec
 from .seed_blocks import block_of
-from .yielding import SEQUENCE_DEFINITION, YIELD_DEFINITION, paper_sequence, yield_pattern
+from .yielding import (
+    SEQUENCE_DEFINITION,
+    YIELD_DEFINITION,
+    estimate_leads,
+    paper_sequence,
+    yield_pattern,
+)
 
 N_BOOT = 1000
 SUMMARY_METRICS: tuple[str, ...] = SCALAR_METRICS + ("level_estimation_accuracy",)
@@ -121,6 +127,7 @@ def summarize(spec: RunSpec, episodes: dict[int, dict[str, Any]],
             "collisions": sum(bool((ep.get("metrics") or {}).get("collision"))
                               for ep in sequences)},
         "level_confusion": agg.get("level_confusion"),
+        "estimate_lead": estimate_leads(completed),
         "errors": errors,
     }
 
@@ -173,6 +180,13 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         lines += ["", f"The paper's sequence (one yields; the other, seeing it, keeps straight):"
                       f" {sequence['episodes']} episodes, of which {sequence['collisions']} "
                       "collided."]
+    lead = summary.get("estimate_lead") or {}
+    if lead.get("encounters"):
+        q = lead.get("quantiles_s") or {}
+        lines += ["", f"First estimate of the closest-approach partner before that approach: "
+                      f"{lead['before_approach']:.0%} of {lead['encounters']} encounters "
+                      f"({lead['without_estimate']} without an estimate); lead time s, "
+                      "5/25/50/75/95 %: " + " / ".join(f"{v:g}" for v in q.values())]
     if len(summary["per_policy"]) > 1:
         lines += ["", "## Per policy", "",
                   format_table([(name, row) for name, row in summary["per_policy"].items()],

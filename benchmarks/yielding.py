@@ -66,6 +66,8 @@ def yield_analysis(record, lateral: float = YIELD_LATERAL_M,
                 best, best_row, partner = float(d[r]), r, agents[j]
         end = rows - 1 if best_row is None else best_row
         end = min(end, int(first_contact[i]))
+        estimated = [int(d["step"]) for d in record.decisions.get(agent, ())
+                     if d.get("target") == partner and d.get("estimated_level") is not None]
         saw = any(d.get("target") == partner and (d.get("estimated_level") or 0) >= 1
                   and (d.get("level") or 0) >= 2 and d["level"] % 2 == 0
                   and int(d["step"]) <= end
@@ -101,6 +103,10 @@ def yield_analysis(record, lateral: float = YIELD_LATERAL_M,
             "collided": bool(first_contact[i] < rows),
             "reached_goal": record.goal_steps.get(agent) is not None,
             "saw_partner_respond": bool(saw),
+            # s from the first published estimate of the partner to the closest approach
+            # (negative: after it); None when the walker published none
+            "estimate_lead_s": None if best_row is None or not estimated else
+            round((best_row - 1 - min(estimated)) * float(record.dt), 3),
         }
     return out
 
@@ -123,3 +129,30 @@ def paper_sequence(ep: dict[str, Any]) -> bool:
                 and (other.get("closest_approach") or {}).get("partner") == agent:
             return True
     return False
+
+
+def estimate_leads(episodes) -> dict[str, Any]:
+    """The distribution, over the encounters of walkers that estimate levels (those that
+    published any estimate in any episode), of the lead time of the first estimate of the
+    partner of their closest approach before that approach: values (s), the share of
+    encounters with an estimate before the approach, and quantiles."""
+    estimating = {a for ep in episodes for a, row in (ep.get("agents") or {}).items()
+                  if row.get("estimate_lead_s") is not None}
+    leads, missing = [], 0
+    for ep in episodes:
+        for agent, row in (ep.get("agents") or {}).items():
+            if agent not in estimating or row.get("closest_approach") is None:
+                continue
+            if row.get("estimate_lead_s") is None:
+                missing += 1
+            else:
+                leads.append(float(row["estimate_lead_s"]))
+    n = len(leads) + missing
+    out: dict[str, Any] = {"encounters": n, "without_estimate": missing,
+                           "before_approach": None if not n else
+                           round(sum(v > 0 for v in leads) / n, 4)}
+    if leads:
+        q = np.quantile(leads, [0.05, 0.25, 0.5, 0.75, 0.95])
+        out["quantiles_s"] = dict(zip(("p05", "p25", "p50", "p75", "p95"),
+                                      [round(float(x), 3) for x in q], strict=True))
+    return out

@@ -28,9 +28,14 @@ from importlib import resources
 
 import numpy as np
 
+from recursive_crowd_env.constants import DT
+
+from .history import Window
 from .levels import MAX_LEVEL
 from .prediction import straight_lines
+from .reasoner import View
 from .recursive import SELF, RecursiveLevelPolicy
+from .sequential import RESPONSE_DELAY, DeviationTest, committed_path
 
 ESTIMATORS = ("threshold", "bayes")
 
@@ -80,13 +85,36 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         switch_probability: per-update probability that the target changed level (Bayesian).
         remember_responses: a walker once estimated at level >= 1 is never estimated at
             level 0 again (False: each window is judged on its own, as in the paper).
+        sequential: estimate from a sequential test started at first sight
+            (:class:`policies.sequential.DeviationTest`), ready as soon as the evidence is,
+            instead of after fixed windows; the Bayesian estimator then updates its posterior
+            at every decision and publishes its estimate once the most probable level has
+            ``stop_probability``.
+        watch: before it has an estimate of its target, walk on (at level 0) for as long as
+            a response started one decision later would still clear the target (the
+            deadline), instead of acting at once on an assumed level 0.
+        sensor_noise, sensor_heading_noise: standard deviations (m, rad) of the perception
+            noise the sequential test allows for (the environment's ``observation_noise``).
+        response_delay: s after first sight by which the sequential test expects a responding
+            walker to have started its response; level 0 is accepted a little after it
+            (:meth:`policies.sequential.DeviationTest.acceptance_time`).
+        stop_probability: posterior probability of the most probable level at which the
+            sequential Bayesian estimator publishes its estimate.
+        committed_prediction: the Bayesian estimator predicts a target at level >= 1 as
+            committed to the response it chose when it decided (the prediction made at the
+            onset of its deviation, or at first sight), not as a fresh response from each
+            moment of prediction.
         **kwargs: as :class:`RecursiveLevelPolicy` (the ``level`` is estimated, not given).
     """
 
     def __init__(self, estimator: str = "threshold", threshold: float | None = None,
                  estimate_window: int = DEFAULT_ESTIMATE_WINDOW, max_level: int = 2,
                  path_noise: float = 0.1, switch_probability: float = 0.05,
-                 remember_responses: bool = True, **kwargs):
+                 remember_responses: bool = True, sequential: bool = False,
+                 watch: bool = False, sensor_noise: float = 0.0,
+                 sensor_heading_noise: float = 0.0, stop_probability: float = 0.9,
+                 committed_prediction: bool = False, response_delay: float = RESPONSE_DELAY,
+                 **kwargs):
         if estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {estimator!r}; expected one of {ESTIMATORS}")
         if "level" in kwargs:
@@ -107,6 +135,18 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         self.path_noise = float(path_noise)
         self.switch_probability = float(switch_probability)
         self.remember_responses = bool(remember_responses)
+        self.sequential, self.watch = bool(sequential), bool(watch)
+        self.sensor_noise = (float(sensor_noise), float(sensor_heading_noise))
+        if not all(np.isfinite(v) and v >= 0 for v in self.sensor_noise):
+            raise ValueError(f"sensor noise must be finite and >= 0, got {self.sensor_noise}")
+        self.stop_probability = float(stop_probability)
+        if not 0.5 <= self.stop_probability < 1:
+            raise ValueError(f"stop_probability must be in [0.5, 1), got {stop_probability!r}")
+        self.committed_prediction = bool(committed_prediction)
+        self.response_delay = float(response_delay)
+        if not 0 <= self.response_delay < np.inf:
+            raise ValueError(f"response_delay must be a finite number >= 0 s, got "
+                             f"{response_delay!r}")
         super().__init__(level=1, **kwargs)
         if self.estimate_window <= 0 or self.estimate_window % self.decision_period:
             raise ValueError(f"estimate_window must be a positive multiple of decision_period "
@@ -123,6 +163,10 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         # (step, target, mean distance between the level-0 prediction and the observed path, m)
         # for every scored window: what the calibration of the threshold reads.
         self.errors: list[tuple[int, str, float]] = []
+        self._tests: dict[str, DeviationTest] = {}
+        self._estimated_at: dict[str, int] = {}  # the step of each walker's first estimate
+        # per walker: {decision step: [path at level 1, ..., max_level] from that step}
+        self._level_paths: dict[str, dict[int, list[np.ndarray]]] = {}
 
     def act(self, observation, info):
         if self.explanation is None:
@@ -132,8 +176,18 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
     # The level-0 walker this agent is before its first response walks to its goal too, so
     # only the bookkeeping of predictions happens at every decision.
     def decide(self, info, step) -> None:
-        self._update_estimates(info, step)
+        if self.sequential:
+            self._update_tests(info, step)
+        else:
+            self._update_estimates(info, step)
         super().decide(info, step)
+
+    def _watches(self, target) -> bool:
+        # A watching walker acts on an estimate once its reaction time has passed.
+        if not self.watch:
+            return False
+        since = self._estimated_at.get(target)
+        return since is None or self.memory.step < since + self.clock.reaction_steps
 
     def level_for(self, target, info) -> int:
         estimate, _ = self._estimates.get(target, (0, None))
@@ -233,5 +287,105 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
 
     def _set_estimate(self, name, estimate: int, window: list[int]) -> None:
         self._estimates[name] = (estimate, window)
+        self._estimated_at.setdefault(name, self.memory.step)
         if estimate >= 1:
             self._responded.add(name)
+
+    # -- sequential estimation -----------------------------------------------------------
+    def _update_tests(self, info, step) -> None:
+        """Feed every walker in sight to its sequential test; publish what the tests (and,
+        for the Bayesian estimator's target, the posterior) have decided."""
+        names = list(info.get("neighbours", {}))
+        for name in [n for n in self._tests if n not in names]:
+            del self._tests[name]
+            self._level_paths.pop(name, None)
+        for name in names:
+            test = self._tests.get(name)
+            if test is None:
+                test = self._tests[name] = DeviationTest(
+                    *self.sensor_noise, self.decision_period, self.response_delay)
+            before = test.last_step
+            test.update(self.memory.tracks[name])
+            if self.estimator == "bayes" and name == self.target:
+                self._update_posterior(name, test, before, step)
+                continue
+            verdict = test.verdict
+            if verdict is None:
+                continue
+            if verdict == 0 and self.remember_responses and name in self._responded:
+                verdict = 1
+            if self._estimates.get(name, (None, None))[0] != verdict or verdict == 1:
+                self._set_estimate(name, verdict, test.window())
+
+    def _update_posterior(self, name, test, before: int, step: int) -> None:
+        """One Bayesian update from the frames of ``name`` perceived since step ``before``,
+        against the level-0 line and each level's predicted path."""
+        if test.reference is None:
+            return
+        paths = self._level_paths.setdefault(name, {})
+        paths[step] = [self.reasoner.predict(self.view(name), self.view(SELF), level)[0]
+                       for level in range(1, self.max_level + 1)]
+        for old in [s for s in paths if s < step - 4 * self.horizon]:
+            del paths[old]
+        track = self.memory.tracks[name]
+        k = track.count
+        idx = np.flatnonzero(track.steps[:k] > max(before, int(test.reference[2])))
+        if not idx.size:
+            return
+        steps, observed = track.steps[idx], track.positions[idx]
+        # the level-0 prediction and, per level, the prediction made at the onset of the
+        # target's deviation (committed) or at this decision's predecessor (fresh)
+        if self.committed_prediction:
+            made = max([s for s in paths if s <= test.onset], default=min(paths))
+        else:
+            made = max([s for s in paths if s < step], default=step)
+        predicted = [test.predicted(steps)] + [
+            committed_path(path, made, steps, self.commitment) for path in paths[made]]
+        scale = test.scale((float(steps.mean()) - test.reference[2]) * DT, idx.size)
+        sd2 = scale ** 2 + self.path_noise ** 2
+        gaps = np.array([np.sum((p - observed).mean(axis=0) ** 2) for p in predicted])
+        loglik = -gaps / (2 * sd2)
+        n = len(predicted)
+        prior = self._posterior.get(name, np.full(n, 1.0 / n))
+        prior = (1 - self.switch_probability) * prior + self.switch_probability / n
+        if self.remember_responses and name in self._responded:
+            prior[0] = 0.0
+        with np.errstate(divide="ignore"):
+            post = np.log(prior) + loglik
+        post = np.exp(post - post.max())
+        post /= post.sum()
+        self._posterior[name] = post
+        best = int(np.argmax(post))
+        if post[best] >= self.stop_probability:
+            self._set_estimate(name, best, [int(steps[0]), int(steps[-1])])
+
+    def _known_partner(self, target, level):
+        """With ``committed_prediction``, a target whose response the sequential test has
+        seen start is predicted as committed to it: the level-``level - 1`` response it would
+        have chosen at the onset, followed from there."""
+        test = self._tests.get(target)
+        if not (self.committed_prediction and level >= 2 and test is not None
+                and test.alarm_step is not None and test.onset is not None):
+            return None
+        onset, now = int(test.onset), self.memory.step
+        if any(self.memory.tracks[n].steps[0] > onset for n in (target, SELF)):
+            return None  # the onset is older than the frames remembered
+        path, _, primitive = self.reasoner.predict(self._view_at(target, onset),
+                                                   self._view_at(SELF, onset), level - 1)
+        steps = np.arange(now + 1, now + 1 + self.horizon)
+        positions = committed_path(path, onset, steps, self.commitment)
+        delta = np.diff(np.vstack([self.memory.tracks[target].positions[
+            self.memory.tracks[target].count - 1], positions]), axis=0)
+        headings = np.arctan2(delta[:, 1], delta[:, 0])
+        return positions, headings, primitive
+
+    def _view_at(self, name, step: int) -> View:
+        """:meth:`view` of ``name`` as it was at ``step``."""
+        track = self.memory.tracks[name]
+        k = int(np.searchsorted(track.steps[:track.count], step, side="right"))
+        lo = max(0, k - self.window)
+        window = Window(track.steps[lo:k].copy(), track.positions[lo:k].copy(),
+                        track.headings[lo:k].copy(), track.velocities[lo:k].copy(),
+                        track.trunk[lo:k].copy(), track.joints[lo:k].copy())
+        anchor = self.anchors.get(name, window.positions[-1].copy())
+        return View(window, anchor, np.asarray(track.goal, float), track.preferred_speed)

@@ -15,6 +15,7 @@ import numpy as np
 
 from recursive_crowd_env.constants import COLLISION_DISTANCE, DT
 
+from .base import goal_velocity
 from .history import Window
 
 VELOCITY_DIMS = np.arange(0, 3)
@@ -115,3 +116,17 @@ def make_predictor(name: str, library=None, **kwargs):
             raise ValueError("the 'hmm' level-0 predictor needs a primitive library")
         return HmmPredictor(library, **kwargs)
     raise ValueError(f"unknown level-0 predictor {name!r}; use 'constant_velocity' or 'hmm'")
+
+
+def delayed_plan_clears(plan: np.ndarray, partner_path: np.ndarray, info, delay: int,
+                        clearance: float) -> bool:
+    """Whether a walker (pose from ``info``) that walks straight at its goal for ``delay``
+    frames and then follows ``plan`` (H, 3) stays ``clearance`` m (centre to centre) or more
+    from ``partner_path`` (H, 2) over the horizon: whether a response can still wait."""
+    walk = np.repeat(goal_velocity(info)[None].astype(float), delay, axis=0)
+    commands = np.concatenate([walk, plan[:max(0, len(plan) - delay)]])
+    own, _ = integrate_plan(np.asarray(info["position"], float), float(info["heading"]),
+                            commands)
+    n = min(len(own), len(partner_path))
+    gap = own[:n] - partner_path[:n]
+    return bool(np.sqrt((gap * gap).sum(axis=1)).min() >= clearance)

@@ -136,13 +136,17 @@ class RecursiveReasoner:
                                              response.plan[:self.horizon])
         return positions, headings, response.primitive
 
-    def respond(self, walker: View, other: View, level: int, side: int | None = None) -> Response:
+    def respond(self, walker: View, other: View, level: int, side: int | None = None,
+                partner=None) -> Response:
         """What ``walker`` does at ``level`` >= 1 about ``other``; ``side`` (+1 left, -1
-        right), the side a response already under way steps to, is kept where it can be."""
+        right), the side a response already under way steps to, is kept where it can be.
+        ``partner``: ``(positions (H, 2), headings (H,), primitive)`` of ``other`` when the
+        caller knows better than a level-``level - 1`` prediction from now (a partner seen to
+        have committed to a response)."""
         from .primitives.kernels import emission_features
 
-        partner_pos, partner_head, partner_primitive = self.predict(other, walker, level - 1,
-                                                                    keep_maneuver=True)
+        partner_pos, partner_head, partner_primitive = partner if partner is not None else \
+            self.predict(other, walker, level - 1, keep_maneuver=True)
         x, mask, n_observed = self.sequence(walker, other, partner_pos, partner_head)
         features = emission_features(self.library, x, mask)
         # = argmax of forward_loglik and viterbi of it, without the forward of every primitive

@@ -29,11 +29,13 @@ from recursive_crowd_env.constants import COLLISION_DISTANCE, DT
 from recursive_crowd_env.state_vector import reference_line, wrap_angle
 
 from .base import BasePolicy, goal_velocity
+from .clock import WalkerClock
 from .history import WorldMemory
 from .levels import MAX_LEVEL
 from .partners import CrowdPlanner, decide_all
 from .prediction import (
     ConstantVelocityPredictor,
+    delayed_plan_clears,
     first_collision_times,
     integrate_plan,
     straight_line,
@@ -118,6 +120,15 @@ class RecursiveLevelPolicy(BasePolicy):
         rank_weight, progress_weight, side_weight, lookahead, detours: the cost terms, the
             clearance lookahead and the detour candidates of ``attention="all"``
             (:class:`policies.partners.CrowdPlanner`).
+        clock: ``"global"`` (the default): every walker decides at the same steps (``step %
+            decision_period == 0``) and may respond to a walker from the step it comes in
+            sight. ``"own"``: the walker keeps its own time, drawn from its episode seed
+            (:class:`policies.clock.WalkerClock`): a decision phase (uniform over the
+            ``decision_period`` steps) and a reaction time (uniform in
+            ``[reaction_time_min, reaction_time_max]`` s), the time a watching walker takes to
+            act on an estimate (:class:`policies.estimating.LevelEstimatingPolicy`).
+        reaction_time_min, reaction_time_max: s, the range of ``clock="own"``'s reaction times
+            (default 0.1-0.5 s, :data:`policies.clock.REACTION_TIME_RANGE`).
     """
 
     ATTENTIONS = ("target", "all")
@@ -132,8 +143,11 @@ class RecursiveLevelPolicy(BasePolicy):
                  maneuver_deviation: float | None = 0.2,
                  crossing_reconsider_time: float | None = 1.0, attention: str = "target",
                  rank_weight: float = 0.1, progress_weight: float = 1.0,
-                 side_weight: float = 0.5, lookahead: int = 150, detours: bool = True):
+                 side_weight: float = 0.5, lookahead: int = 150, detours: bool = True,
+                 clock: str = "global", reaction_time_min: float = 0.1,
+                 reaction_time_max: float = 0.5):
         super().__init__()
+        self.clock = WalkerClock(clock, decision_period, (reaction_time_min, reaction_time_max))
         if attention not in self.ATTENTIONS:
             raise ValueError(f"attention must be one of {self.ATTENTIONS}, got {attention!r}")
         self.attention = attention
@@ -185,6 +199,7 @@ class RecursiveLevelPolicy(BasePolicy):
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
+        self.clock.reset(seed)
         if self.level > 0:
             if self.reasoner is None:
                 self.reasoner = self._make_reasoner()
@@ -212,7 +227,7 @@ class RecursiveLevelPolicy(BasePolicy):
         step = int(info["step"])
         if self.explanation is None:
             self.explanation = {"level": self.acting_level, "target": None}
-        if self.level > 0 and step % self.decision_period == 0:
+        if self.level > 0 and self.clock.decides(step):
             self.decide(info, step)
         return self.command(info, step)
 
@@ -382,7 +397,15 @@ class RecursiveLevelPolicy(BasePolicy):
         side = None
         if self.plan is not None:
             side = self.plan_side or None
-        response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side)
+        response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side,
+                                         partner=self._known_partner(target, level))
+        if not committed and target in paths and self._watches(target) and \
+                self._can_wait(response.plan, paths[target], info):
+            # Still watching: walk on as before, at level 0, until the next decision.
+            self.acting_level = 0
+            self.explanation = {"level": 0, "target": target, "collision_time": round(t_hit, 3),
+                                "watching": True, **self._estimate_fields(target)}
+            return
         self.plan, self.plan_side = response.plan, response.side
         self.plan_step = step
         self.committed_until = step + int(round(self.commitment / DT))
@@ -397,6 +420,22 @@ class RecursiveLevelPolicy(BasePolicy):
             "predicted_path": _path_summary(response.partner_path),
             **self._estimate_fields(target),
         }
+
+    def _known_partner(self, target: str, level: int):
+        """``target``'s predicted path if the walker knows more of it than a prediction at
+        ``level - 1`` from now gives (see :meth:`RecursiveReasoner.respond`); None here."""
+        return None
+
+    def _watches(self, target: str) -> bool:
+        """Whether the walker would rather watch ``target`` before committing to a response
+        (never at a fixed level; an estimating walker without an estimate may)."""
+        return False
+
+    def _can_wait(self, plan: np.ndarray, partner_path: np.ndarray, info) -> bool:
+        """Whether ``plan`` started one decision period from now still keeps ``clearance``
+        from the partner's predicted path: the response's deadline has not come."""
+        return delayed_plan_clears(plan, partner_path, info, self.decision_period,
+                                   COLLISION_DISTANCE)
 
     def _estimate_fields(self, target) -> dict[str, Any]:
         """What the explanation says of the target's level (nothing at a fixed level)."""
