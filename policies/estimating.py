@@ -40,6 +40,10 @@ from .sequential import RESPONSE_DELAY, DeviationTest, committed_path
 ESTIMATORS = ("threshold", "bayes")
 
 
+DEADLINE_NOISE_MARGIN = 3.0
+"""Perception-noise standard deviations added to the contact distance a watching walker's
+delayed response must keep."""
+
 DEFAULT_ESTIMATE_WINDOW = 100  # frames: 1.0 s, the paper's observation window
 
 
@@ -87,9 +91,10 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
             level 0 again (False: each window is judged on its own, as in the paper).
         sequential: estimate from a sequential test started at first sight
             (:class:`policies.sequential.DeviationTest`), ready as soon as the evidence is,
-            instead of after fixed windows; the Bayesian estimator then updates its posterior
-            at every decision and publishes its estimate once the most probable level has
-            ``stop_probability``.
+            instead of after fixed windows. The Bayesian estimator then updates its posterior
+            at every decision; once the test has a verdict it publishes the posterior's most
+            probable level if that is 0 or has ``stop_probability``, and at the test's alarm
+            at once the most probable level above 0.
         watch: before it has an estimate of its target, walk on (at level 0) for as long as
             a response started one decision later would still clear the target (the
             deadline), instead of acting at once on an assumed level 0.
@@ -181,6 +186,10 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         else:
             self._update_estimates(info, step)
         super().decide(info, step)
+
+    def deadline_clearance(self) -> float:
+        # A path predicted from noisy perception may be off by a few noise levels.
+        return super().deadline_clearance() + DEADLINE_NOISE_MARGIN * self.sensor_noise[0]
 
     def _watches(self, target) -> bool:
         # A watching walker acts on an estimate once its reaction time has passed.
@@ -306,10 +315,18 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
                     *self.sensor_noise, self.decision_period, self.response_delay)
             before = test.last_step
             test.update(self.memory.tracks[name])
+            verdict = test.verdict
             if self.estimator == "bayes" and name == self.target:
                 self._update_posterior(name, test, before, step)
+                post = self._posterior.get(name)
+                if verdict == 1 and post is not None:
+                    # The test says a response has begun; the posterior says at which level,
+                    # and a level above 1 needs stop_probability.
+                    best = 1 + int(np.argmax(post[1:]))
+                    if best > 1 and post[best] < self.stop_probability:
+                        best = 1
+                    self._set_estimate(name, best, test.window())
                 continue
-            verdict = test.verdict
             if verdict is None:
                 continue
             if verdict == 0 and self.remember_responses and name in self._responded:
@@ -339,16 +356,34 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
             made = max([s for s in paths if s <= test.onset], default=min(paths))
         else:
             made = max([s for s in paths if s < step], default=step)
+        start, shift = made, np.zeros(2)
+        if self.committed_prediction and test.onset > made:
+            # the plan chosen then, begun where and when the target began to deviate
+            at = track.steps[:k]
+            shift = track.positions[np.searchsorted(at, test.onset)] - \
+                track.positions[np.searchsorted(at, made)]
+            start = test.onset
         predicted = [test.predicted(steps)] + [
-            committed_path(path, made, steps, self.commitment) for path in paths[made]]
+            committed_path(path + shift, start, steps, self.commitment) for path in paths[made]]
         scale = test.scale((float(steps.mean()) - test.reference[2]) * DT, idx.size)
         sd2 = scale ** 2 + self.path_noise ** 2
-        gaps = np.array([np.sum((p - observed).mean(axis=0) ** 2) for p in predicted])
+        if self.committed_prediction:
+            # How far aside the target steps tells its level; to which side, and how fast
+            # it walks on (the plans' speeds are the demonstrations'), do not.
+            v = test.reference[1]
+            normal = np.array([-v[1], v[0]]) / max(float(np.hypot(*v)), 1e-9)
+            base = test.predicted(steps)
+            aside = np.abs((observed - base) @ normal)
+            gaps = np.array([np.mean(aside - np.abs((p - base) @ normal)) ** 2
+                             for p in predicted])
+        else:
+            gaps = np.array([np.sum((p - observed).mean(axis=0) ** 2) for p in predicted])
         loglik = -gaps / (2 * sd2)
         n = len(predicted)
         prior = self._posterior.get(name, np.full(n, 1.0 / n))
         prior = (1 - self.switch_probability) * prior + self.switch_probability / n
-        if self.remember_responses and name in self._responded:
+        # The test's alarm settles level 0 against the rest; the posterior tells those apart.
+        if test.alarm_step is not None or (self.remember_responses and name in self._responded):
             prior[0] = 0.0
         with np.errstate(divide="ignore"):
             post = np.log(prior) + loglik
@@ -356,8 +391,8 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         post /= post.sum()
         self._posterior[name] = post
         best = int(np.argmax(post))
-        if post[best] >= self.stop_probability:
-            self._set_estimate(name, best, [int(steps[0]), int(steps[-1])])
+        if test.verdict is not None and (post[best] >= self.stop_probability or best == 0):
+            self._set_estimate(name, best, test.window())
 
     def _known_partner(self, target, level):
         """With ``committed_prediction``, a target whose response the sequential test has

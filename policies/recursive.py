@@ -432,10 +432,16 @@ class RecursiveLevelPolicy(BasePolicy):
         return False
 
     def _can_wait(self, plan: np.ndarray, partner_path: np.ndarray, info) -> bool:
-        """Whether ``plan`` started one decision period from now still keeps ``clearance``
-        from the partner's predicted path: the response's deadline has not come."""
+        """Whether ``plan`` started one decision period from now still keeps
+        :meth:`deadline_clearance` from the partner's predicted path: the response's deadline
+        has not come."""
         return delayed_plan_clears(plan, partner_path, info, self.decision_period,
-                                   COLLISION_DISTANCE)
+                                   self.deadline_clearance())
+
+    def deadline_clearance(self) -> float:
+        """Centre distance (m) a delayed response must keep for the walker to wait: contact
+        distance (a subclass that allows for perception noise adds a margin)."""
+        return COLLISION_DISTANCE
 
     def _estimate_fields(self, target) -> dict[str, Any]:
         """What the explanation says of the target's level (nothing at a fixed level)."""

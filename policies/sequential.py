@@ -18,7 +18,7 @@ import numpy as np
 
 from recursive_crowd_env.constants import DT
 
-MODEL_ERROR = 0.002
+MODEL_ERROR = 0.0005
 """m: per-axis deviation from the straight line that a level-0 walker may show without noise
 (the body settling to its commanded speed, goal-seeking turns): the floor of the test's
 scale."""
