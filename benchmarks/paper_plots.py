@@ -73,4 +73,63 @@ def plot_paper(directory: Path, n_episodes: int = 2) -> list[Path]:
         name = e.key if e.key.startswith(figure[e.group]) else f"{figure[e.group]}_{e.key}"
         out.append(trajectory_png(ep, plots / f"{name}.png",
                                   title=wrap_title(title), labels=labels))
+        if e.group == "estimation":
+            out.append(estimate_timeline_png(ep, plots / f"{name}_estimates.png", roles,
+                                             title=wrap_title(title)))
     return out
+
+
+def estimate_timeline(ep: dict[str, Any], roles: dict[str, str] | None = None):
+    """Who estimated what, and when, in one episode (its compact record and yield rows):
+    per walker, ``(step, level acted at, estimated level of its target or None)`` at every
+    published decision about a target, and the step of its closest approach."""
+    record, rows = ep["record"], ep.get("agents") or {}
+    out = {}
+    for agent in record["agents"]:
+        decisions = [(int(d["step"]), d.get("level"), d.get("estimated_level"))
+                     for d in record["decisions"].get(agent, []) if d.get("target")]
+        approach = (rows.get(agent) or {}).get("closest_approach") or {}
+        t = approach.get("time")
+        out[(roles or {}).get(agent, agent)] = {
+            "decisions": decisions,
+            "closest_approach_step": None if t is None else round(t / record["dt"]) - 1}
+    return out
+
+
+def estimate_timeline_png(ep: dict[str, Any], path: Path, roles: dict[str, str],
+                          title: str = "") -> Path:
+    """Figure 8 as a timeline: per walker the level it acted at (line) and its estimates of
+    its target (markers, labelled), against its closest approach (dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    timeline = estimate_timeline(ep, roles)
+    dt = float(ep["record"]["dt"])
+    fig, axes = plt.subplots(len(timeline), 1, figsize=(7, 1.6 + 1.3 * len(timeline)),
+                             sharex=True, squeeze=False)
+    for ax, (who, row) in zip(axes[:, 0], timeline.items(), strict=True):
+        steps = [s * dt for s, _, _ in row["decisions"]]
+        ax.step(steps, [lv for _, lv, _ in row["decisions"]], where="post",
+                label="level acted at")
+        seen = None
+        for s, _, est in row["decisions"]:
+            if est is not None and est != seen:
+                ax.plot(s * dt, est, "o", color="C1")
+                ax.annotate(f"est. {est}", (s * dt, est), textcoords="offset points",
+                            xytext=(3, 4), fontsize=8)
+                seen = est
+        if row["closest_approach_step"] is not None:
+            ax.axvline(row["closest_approach_step"] * dt, ls="--", color="k",
+                       label="closest approach")
+        ax.set_ylabel(who)
+        ax.set_ylim(-0.5, 3.5)
+    axes[0, 0].legend(loc="upper left", fontsize=8)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -171,12 +171,13 @@ def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[
         lines += ["## 5.3 Two estimating walkers head-on (Figure 8)", "",
                   f"Paper: {_paper_outcome(PAPER_ESTIMATION)} ({PAPER_ESTIMATION['source']}).",
                   "", "| encounter | agents | collision | estimation accuracy | who yielded "
-                  "(share, collisions) |", "|---|---|---|---|---|"]
+                  "(share, collisions) | first estimate before the closest approach "
+                  "(lead time s, median [5 %, 95 %]) |", "|---|---|---|---|---|---|"]
         for e in by_group["estimation"]:
             for agents, s in (("default", summary_of(e)), ("`paper:`", paper_summary_of(e))):
                 lines.append(f"| {e.title} | {agents} | {_pct(_stat(s, 'collision'))} | "
                              f"{_pct(_stat(s, 'level_estimation_accuracy'))} | "
-                             f"{_patterns(s)} |")
+                             f"{_patterns(s)} | {estimate_lead_text(s)} |")
         notes = [e.spec["text"] for e in by_group["estimation"] if e.spec]
         lines += [""] + [f"Note: {n}." for n in notes] + [""]
 
@@ -215,6 +216,17 @@ def report(plan: Plan, summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[
     return "\n".join(lines), data
 
 
+def estimate_lead_text(summary: dict[str, Any] | None) -> str:
+    """``"100 % (0.44 [0.37, 0.54])"``: the share of encounters whose first estimate came
+    before the closest approach, and the lead time's median and 5-95 % range; "-" without."""
+    lead = (summary or {}).get("estimate_lead") or {}
+    if not lead.get("encounters"):
+        return "-"
+    q = lead.get("quantiles_s")
+    spread = f" ({q['p50']:g} [{q['p05']:g}, {q['p95']:g}])" if q else ""
+    return f"{lead['before_approach']:.0%}{spread}"
+
+
 def _measured(s: dict[str, Any] | None) -> dict[str, Any] | None:
     if s is None:
         return None
@@ -224,6 +236,7 @@ def _measured(s: dict[str, Any] | None) -> dict[str, Any] | None:
         "success": _stat(s, "success"),
         "error": _stat(s, "error"),
         "level_estimation_accuracy": _stat(s, "level_estimation_accuracy"),
+        "estimate_lead": s.get("estimate_lead"),
         "yielded": {a: row["yielded"] for a, row in s["per_agent"].items()},
         "maneuvers": {a: row["maneuvers"] for a, row in s["per_agent"].items()},
         "yield_patterns": s["yield_pattern_collisions"],

@@ -17,6 +17,9 @@ import numpy as np
 
 from recursive_crowd_env.constants import N_JOINTS
 
+SELF = "__self__"
+"""The name under which a policy's memory keeps the walker it drives."""
+
 STRAIGHT_FRAMES = 100
 """Frames (1 s) over which a walker must have walked straight for its heading and speed to
 count as its intention."""

@@ -104,11 +104,10 @@ class CrowdParallelEnv(ParallelEnv):
     ## Arguments
     ``scenario`` (one of ``scenarios.SCENARIOS``) and ``scenario_kwargs`` (its parameters),
     ``max_cycles`` (steps), ``goal_radius`` (m), ``sensing_radius`` (m),
-    ``observation_noise`` (position m, or a pair (position m, heading rad): Gaussian tracking
-    errors on what a walker perceives of the others, :mod:`~recursive_crowd_env.noise`; 0, the
-    default, is exact perception, 0.02 m a motion-capture-like tracker), ``target_horizon``
-    (s), ``partner_frame``, ``observation``, ``n_neighbours``, the reward weights above,
-    ``terminate_on_collision``, ``render_mode`` and ``render_size`` (pixels); defaults in
+    ``observation_noise`` (m, or (m, rad): tracking errors on what a walker perceives of the
+    others, :mod:`~recursive_crowd_env.noise`), ``target_horizon`` (s), ``partner_frame``,
+    ``observation``, ``n_neighbours``, the reward weights above, ``terminate_on_collision``,
+    ``render_mode`` and ``render_size`` (pixels); defaults in
     :data:`~recursive_crowd_env.config.DEFAULTS`. Unknown names and out-of-range values raise
     ``ValueError``; so does a ``reset`` seed other than None or an integer >= 0. ``step``,
     ``state`` and ``render`` before the first ``reset`` raise :class:`ResetNeeded`.
@@ -150,7 +149,7 @@ class CrowdParallelEnv(ParallelEnv):
         self._frame_due: float | None = None
         self._rewards = RewardWeights.from_config(cfg)
         self._noise = ObservationNoise(*check_observation_noise(cfg["observation_noise"]))
-        self._perceived = None
+        self._perceived = None  # the perceived poses of this step, with observation noise
 
         self._action_space = gymnasium.spaces.Box(C.ACTION_LOW, C.ACTION_HIGH, dtype=np.float32)
         self._obs_low, self._obs_high = observation_bounds(cfg["observation"],

@@ -8,6 +8,9 @@ pair. The perceived pose is what the observation's partner dims and the neighbou
 reads the direction of motion from the same body); the walker's own states, ``state()``, target
 selection and the physics stay exact.
 
+A realistic setting is ``observation_noise=(0.02, 0.02)``: position errors of the order of 2 cm,
+as a pedestrian tracker's, and headings to about a degree. The default, 0, is exact perception.
+
 The errors come from their own stream of the episode seed, so an episode with noise repeats bit
 for bit, and the noise-free default draws nothing and changes nothing.
 """
