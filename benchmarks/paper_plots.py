@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from .intervals import wilson_interval
 from .paper import ROLES, plan
 from .paper_report import level_table
 from .plots import episode_title, level_heatmap, trajectory_png, wrap_title
@@ -133,3 +134,47 @@ def estimate_timeline_png(ep: dict[str, Any], path: Path, roles: dict[str, str],
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def sequence_share_png(panels: dict[str, list[tuple[str, dict[str, Any]]]], path: Path,
+                       title: str = "") -> Path:
+    """The paper's-sequence share and the collision rate (Wilson 95 % intervals) of runs side
+    by side: one panel per ``{title: [(label, summary.json), ...]}``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
+    for ax, (heading, rows) in zip(axes[0], panels.items(), strict=True):
+        x = np.arange(len(rows))
+        for offset, (name, count) in ((-0.15, ("the paper's sequence", _sequences)),
+                                      (0.15, ("collision", _collisions))):
+            shares, lows, highs = [], [], []
+            for _, summary in rows:
+                k, n = count(summary), summary["episodes"]
+                lo, hi = wilson_interval(k, n)
+                shares.append(k / n)
+                lows.append(k / n - lo)
+                highs.append(hi - k / n)
+            ax.errorbar(x + offset, shares, yerr=[lows, highs], fmt="o", capsize=3,
+                        label=name)
+        ax.set_xticks(x, [label for label, _ in rows])
+        ax.set_ylim(0, 1)
+        ax.set_title(heading, fontsize=9)
+    axes[0, 0].set_ylabel("share of episodes")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _sequences(summary: dict[str, Any]) -> int:
+    return int(summary["paper_sequence"]["episodes"])
+
+
+def _collisions(summary: dict[str, Any]) -> int:
+    return int(round(summary["metrics"]["collision"]["mean"] * summary["episodes"]))

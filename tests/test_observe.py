@@ -155,3 +155,21 @@ def test_env_args_reach_the_environment_and_only_then_the_config():
     assert spec.env_kwargs()["observation_noise"] == [0.02, 0.02]
     assert RunSpec.from_dict(spec.to_dict()) == spec
     assert "env_args" not in RunSpec("head_on", "level:1", 1).to_dict()
+
+
+def test_figure8_says_who_estimated_what_and_when_against_the_closest_approach(tmp_path):
+    from benchmarks.episode import compact_record
+    from benchmarks.paper_plots import estimate_timeline, estimate_timeline_png
+    from benchmarks.paper_report import estimate_lead_text
+
+    record = _episode(OBSERVE, OBSERVE, 6)
+    ep = {"record": compact_record(record), "agents": yield_analysis(record)}
+    timeline = estimate_timeline(ep, {"walker_0": "A", "walker_1": "B"})
+    assert set(timeline) == {"A", "B"}
+    for row in timeline.values():
+        first = next(s for s, _, est in row["decisions"] if est is not None)
+        assert first < row["closest_approach_step"]
+    assert estimate_timeline_png(ep, tmp_path / "f8.png", {}).stat().st_size > 0
+    summary = {"estimate_lead": estimate_leads([ep])}
+    assert estimate_lead_text(summary).startswith("100% (")
+    assert estimate_lead_text({}) == "-"
