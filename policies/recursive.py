@@ -345,8 +345,10 @@ class RecursiveLevelPolicy(CrossingRules, BasePolicy):
         side = None
         if self.plan is not None:
             side = self.plan_side or None
+        known = self._known_partner(target, level)
+        extra = {} if known is None else {"partner": known}  # the plain call when unknown
         response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side,
-                                         partner=self._known_partner(target, level))
+                                         **extra)
         if not committed and target in paths and self._watches(target) and \
                 self._can_wait(response.plan, paths[target], info):
             # Still watching: walk on as before, at level 0, until the next decision.
