@@ -29,8 +29,10 @@ from importlib import resources
 import numpy as np
 
 from .levels import MAX_LEVEL
+from .observing import SequentialEstimation
 from .prediction import straight_lines
 from .recursive import SELF, RecursiveLevelPolicy
+from .sequential import RESPONSE_DELAY, DeviationTest
 
 ESTIMATORS = ("threshold", "bayes")
 
@@ -66,7 +68,7 @@ def default_threshold(estimate_window: int = DEFAULT_ESTIMATE_WINDOW, path=None)
     return value
 
 
-class LevelEstimatingPolicy(RecursiveLevelPolicy):
+class LevelEstimatingPolicy(SequentialEstimation, RecursiveLevelPolicy):
     """Estimates its target's recursive level and responds at the estimate plus one.
 
     Args:
@@ -80,13 +82,37 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         switch_probability: per-update probability that the target changed level (Bayesian).
         remember_responses: a walker once estimated at level >= 1 is never estimated at
             level 0 again (False: each window is judged on its own, as in the paper).
+        sequential: estimate from a sequential test started at first sight
+            (:class:`policies.sequential.DeviationTest`), ready as soon as the evidence is,
+            instead of after fixed windows. The Bayesian estimator then updates its posterior
+            at every decision; once the test has a verdict it publishes the posterior's most
+            probable level if that is 0 or has ``stop_probability``, and at the test's alarm
+            at once the most probable level above 0.
+        watch: before it has an estimate of its target, walk on (at level 0) for as long as
+            a response started one decision later would still clear the target (the
+            deadline), instead of acting at once on an assumed level 0.
+        sensor_noise, sensor_heading_noise: standard deviations (m, rad) of the perception
+            noise the sequential test allows for (the environment's ``observation_noise``).
+        response_delay: s after first sight by which the sequential test expects a responding
+            walker to have started its response; level 0 is accepted a little after it
+            (:meth:`policies.sequential.DeviationTest.acceptance_time`).
+        stop_probability: posterior probability of the most probable level at which the
+            sequential Bayesian estimator publishes its estimate.
+        committed_prediction: the Bayesian estimator predicts a target at level >= 1 as
+            committed to the response it chose when it decided (the prediction made at the
+            onset of its deviation, or at first sight), not as a fresh response from each
+            moment of prediction.
         **kwargs: as :class:`RecursiveLevelPolicy` (the ``level`` is estimated, not given).
     """
 
     def __init__(self, estimator: str = "threshold", threshold: float | None = None,
                  estimate_window: int = DEFAULT_ESTIMATE_WINDOW, max_level: int = 2,
                  path_noise: float = 0.1, switch_probability: float = 0.05,
-                 remember_responses: bool = True, **kwargs):
+                 remember_responses: bool = True, sequential: bool = False,
+                 watch: bool = False, sensor_noise: float = 0.0,
+                 sensor_heading_noise: float = 0.0, stop_probability: float = 0.9,
+                 committed_prediction: bool = False, response_delay: float = RESPONSE_DELAY,
+                 **kwargs):
         if estimator not in ESTIMATORS:
             raise ValueError(f"unknown estimator {estimator!r}; expected one of {ESTIMATORS}")
         if "level" in kwargs:
@@ -107,6 +133,18 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         self.path_noise = float(path_noise)
         self.switch_probability = float(switch_probability)
         self.remember_responses = bool(remember_responses)
+        self.sequential, self.watch = bool(sequential), bool(watch)
+        self.sensor_noise = (float(sensor_noise), float(sensor_heading_noise))
+        if not all(np.isfinite(v) and v >= 0 for v in self.sensor_noise):
+            raise ValueError(f"sensor noise must be finite and >= 0, got {self.sensor_noise}")
+        self.stop_probability = float(stop_probability)
+        if not 0.5 <= self.stop_probability < 1:
+            raise ValueError(f"stop_probability must be in [0.5, 1), got {stop_probability!r}")
+        self.committed_prediction = bool(committed_prediction)
+        self.response_delay = float(response_delay)
+        if not 0 <= self.response_delay < np.inf:
+            raise ValueError(f"response_delay must be a finite number >= 0 s, got "
+                             f"{response_delay!r}")
         super().__init__(level=1, **kwargs)
         if self.estimate_window <= 0 or self.estimate_window % self.decision_period:
             raise ValueError(f"estimate_window must be a positive multiple of decision_period "
@@ -123,6 +161,10 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
         # (step, target, mean distance between the level-0 prediction and the observed path, m)
         # for every scored window: what the calibration of the threshold reads.
         self.errors: list[tuple[int, str, float]] = []
+        self._tests: dict[str, DeviationTest] = {}
+        self._estimated_at: dict[str, int] = {}  # the step of each walker's first estimate
+        # per walker: {decision step: [path at level 1, ..., max_level] from that step}
+        self._level_paths: dict[str, dict[int, list[np.ndarray]]] = {}
 
     def act(self, observation, info):
         if self.explanation is None:
@@ -132,7 +174,10 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
     # The level-0 walker this agent is before its first response walks to its goal too, so
     # only the bookkeeping of predictions happens at every decision.
     def decide(self, info, step) -> None:
-        self._update_estimates(info, step)
+        if self.sequential:
+            self._update_tests(info, step)
+        else:
+            self._update_estimates(info, step)
         super().decide(info, step)
 
     def level_for(self, target, info) -> int:
@@ -233,5 +278,6 @@ class LevelEstimatingPolicy(RecursiveLevelPolicy):
 
     def _set_estimate(self, name, estimate: int, window: list[int]) -> None:
         self._estimates[name] = (estimate, window)
+        self._estimated_at.setdefault(name, self.memory.step)
         if estimate >= 1:
             self._responded.add(name)

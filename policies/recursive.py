@@ -26,14 +26,16 @@ from typing import Any
 import numpy as np
 
 from recursive_crowd_env.constants import COLLISION_DISTANCE, DT
-from recursive_crowd_env.state_vector import reference_line, wrap_angle
 
 from .base import BasePolicy, goal_velocity
-from .history import WorldMemory
+from .clock import WalkerClock
+from .crossing_rules import CrossingRules
+from .history import SELF, WorldMemory
 from .levels import MAX_LEVEL
 from .partners import CrowdPlanner, decide_all
 from .prediction import (
     ConstantVelocityPredictor,
+    delayed_plan_clears,
     first_collision_times,
     integrate_plan,
     straight_line,
@@ -52,21 +54,12 @@ __all__ = [
     "first_collision_times", "floor_variances", "scoring_floor",
 ]
 
-SELF = "__self__"
-"""The name under which a policy's memory keeps the walker it drives."""
-
-
-def _crossing(angle: float) -> bool:
-    """Whether two walkers whose directions to their goals are ``angle`` (rad) apart cross
-    (30-150 deg), where the give-way rule and the crossing reconsider time apply."""
-    return bool(np.deg2rad(30) < abs(angle) < np.deg2rad(150))
-
 
 def _path_summary(path, every=10):
     return np.round(np.asarray(path)[every - 1::every], 3).tolist()
 
 
-class RecursiveLevelPolicy(BasePolicy):
+class RecursiveLevelPolicy(CrossingRules, BasePolicy):
     """A walker that reasons at a fixed recursive level (0 ... ``MAX_LEVEL``) about one target
     at a time.
 
@@ -118,6 +111,15 @@ class RecursiveLevelPolicy(BasePolicy):
         rank_weight, progress_weight, side_weight, lookahead, detours: the cost terms, the
             clearance lookahead and the detour candidates of ``attention="all"``
             (:class:`policies.partners.CrowdPlanner`).
+        clock: ``"global"`` (the default): every walker decides at the same steps (``step %
+            decision_period == 0``) and may respond to a walker from the step it comes in
+            sight. ``"own"``: the walker keeps its own time, drawn from its episode seed
+            (:class:`policies.clock.WalkerClock`): a decision phase (uniform over the
+            ``decision_period`` steps) and a reaction time (uniform in
+            ``[reaction_time_min, reaction_time_max]`` s), the time a watching walker takes to
+            act on an estimate (:class:`policies.estimating.LevelEstimatingPolicy`).
+        reaction_time_min, reaction_time_max: s, the range of ``clock="own"``'s reaction times
+            (default 0.1-0.5 s, :data:`policies.clock.REACTION_TIME_RANGE`).
     """
 
     ATTENTIONS = ("target", "all")
@@ -132,8 +134,11 @@ class RecursiveLevelPolicy(BasePolicy):
                  maneuver_deviation: float | None = 0.2,
                  crossing_reconsider_time: float | None = 1.0, attention: str = "target",
                  rank_weight: float = 0.1, progress_weight: float = 1.0,
-                 side_weight: float = 0.5, lookahead: int = 150, detours: bool = True):
+                 side_weight: float = 0.5, lookahead: int = 150, detours: bool = True,
+                 clock: str = "global", reaction_time_min: float = 0.1,
+                 reaction_time_max: float = 0.5):
         super().__init__()
+        self.clock = WalkerClock(clock, decision_period, (reaction_time_min, reaction_time_max))
         if attention not in self.ATTENTIONS:
             raise ValueError(f"attention must be one of {self.ATTENTIONS}, got {attention!r}")
         self.attention = attention
@@ -185,6 +190,7 @@ class RecursiveLevelPolicy(BasePolicy):
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
+        self.clock.reset(seed)
         if self.level > 0:
             if self.reasoner is None:
                 self.reasoner = self._make_reasoner()
@@ -212,7 +218,7 @@ class RecursiveLevelPolicy(BasePolicy):
         step = int(info["step"])
         if self.explanation is None:
             self.explanation = {"level": self.acting_level, "target": None}
-        if self.level > 0 and step % self.decision_period == 0:
+        if self.level > 0 and self.clock.decides(step):
             self.decide(info, step)
         return self.command(info, step)
 
@@ -223,49 +229,6 @@ class RecursiveLevelPolicy(BasePolicy):
                 return self.plan[k].astype(np.float32)
             self.plan = None
         return goal_velocity(info)
-
-    def _crossing_angle(self, target: str) -> float:
-        """Angle (rad, in (-pi, pi]) from this walker's direction to its goal to ``target``'s.
-
-        Directions towards the goals, not headings: by the time a tie shows, two walkers
-        stepping behind each other have turned towards each other."""
-        me, other = self.memory.tracks[SELF], self.memory.tracks[target]
-        _, mine = reference_line(me.positions[me.count - 1], me.goal)
-        _, theirs = reference_line(other.positions[other.count - 1], other.goal)
-        return float(wrap_angle(float(theirs) - float(mine)))
-
-    def _escalates(self, target: str, info: dict, step: int) -> bool:
-        """Whether a committed response to ``target`` gives way to a new decision at a higher
-        level, with ``give_way_rule``: in a crossing (paths 30-150 deg apart), once the level
-        to act at has risen (an estimating walker that sees its target respond), at once if
-        the target comes from the left and after ``give_way_patience`` s of the target still
-        responding if it comes from the right.
-
-        Two walkers crossing that each see the other give way at the same moment would both
-        go on, or both keep giving way, and meet; giving way to the right breaks the tie (the
-        rule is antisymmetric in a crossing), and the patience lets a walker go on past one
-        that keeps giving way whatever it sees. Head-on, where the rule says nothing, the
-        commitment holds.
-        """
-        if not self.give_way_rule or self.level_for(target, info) <= self.acting_level:
-            self._raised_since = None
-            return False
-        angle = self._crossing_angle(target)
-        if not _crossing(angle):
-            return False
-        if self._raised_since is None:
-            self._raised_since = step
-        return angle < 0 or (math.isfinite(self.give_way_patience) and
-                             step - self._raised_since >= round(self.give_way_patience / DT))
-
-    def _reconsider_time(self, target: str) -> float:
-        """How close (s) a predicted collision with ``target`` must be to reconsider a
-        committed response: ``crossing_reconsider_time`` in a crossing (paths 30-150 deg
-        apart), else ``reconsider_time``."""
-        if self.crossing_reconsider_time == self.reconsider_time:
-            return self.reconsider_time
-        crossing = _crossing(self._crossing_angle(target))
-        return self.crossing_reconsider_time if crossing else self.reconsider_time
 
     def level_for(self, target: str, info: dict) -> int:
         """The level to act at against ``target`` (fixed here; estimated by a subclass)."""
@@ -382,7 +345,17 @@ class RecursiveLevelPolicy(BasePolicy):
         side = None
         if self.plan is not None:
             side = self.plan_side or None
-        response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side)
+        known = self._known_partner(target, level)
+        extra = {} if known is None else {"partner": known}  # the plain call when unknown
+        response = self.reasoner.respond(self.view(SELF), self.view(target), level, side=side,
+                                         **extra)
+        if not committed and target in paths and self._watches(target) and \
+                self._can_wait(response.plan, paths[target], info):
+            # Still watching: walk on as before, at level 0, until the next decision.
+            self.acting_level = 0
+            self.explanation = {"level": 0, "target": target, "collision_time": round(t_hit, 3),
+                                "watching": True, **self._estimate_fields(target)}
+            return
         self.plan, self.plan_side = response.plan, response.side
         self.plan_step = step
         self.committed_until = step + int(round(self.commitment / DT))
@@ -397,6 +370,28 @@ class RecursiveLevelPolicy(BasePolicy):
             "predicted_path": _path_summary(response.partner_path),
             **self._estimate_fields(target),
         }
+
+    def _known_partner(self, target: str, level: int):
+        """``target``'s predicted path if the walker knows more of it than a prediction at
+        ``level - 1`` from now gives (see :meth:`RecursiveReasoner.respond`); None here."""
+        return None
+
+    def _watches(self, target: str) -> bool:
+        """Whether the walker would rather watch ``target`` before committing to a response
+        (never at a fixed level; an estimating walker without an estimate may)."""
+        return False
+
+    def _can_wait(self, plan: np.ndarray, partner_path: np.ndarray, info) -> bool:
+        """Whether ``plan`` started one decision period from now still keeps
+        :meth:`deadline_clearance` from the partner's predicted path: the response's deadline
+        has not come."""
+        return delayed_plan_clears(plan, partner_path, info, self.decision_period,
+                                   self.deadline_clearance())
+
+    def deadline_clearance(self) -> float:
+        """Centre distance (m) a delayed response must keep for the walker to wait: contact
+        distance (a subclass that allows for perception noise adds a margin)."""
+        return COLLISION_DISTANCE
 
     def _estimate_fields(self, target) -> dict[str, Any]:
         """What the explanation says of the target's level (nothing at a fixed level)."""
