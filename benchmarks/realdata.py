@@ -50,7 +50,6 @@ from .provenance import limit_blas_threads
 limit_blas_threads()
 
 import argparse  # noqa: E402
-import hashlib  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -78,6 +77,7 @@ from .realdata_cases import (  # noqa: E402
     scene_cases,
     summarise,
 )
+from .realdata_libraries import realdata_library, synthetic_library  # noqa: E402
 from .realdata_report import format_report, plot_cases, verdict_lines  # noqa: E402
 
 PROG = "recursive-crowd-bench realdata"
@@ -96,6 +96,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "baselines, subsets all/moving/interacting/encounters")
     parser.add_argument("--no-crowd", action="store_true",
                         help="--protocol field: skip the social-force and ORCA predictions")
+    parser.add_argument("--no-hmm", action="store_true",
+                        help="--protocol field: skip the HMM predictions")
     parser.add_argument("--test-scene", action="append", default=None, metavar="NAME",
                         help="test only this scene (repeatable); default every scene but "
                              f"{TRAIN_ONLY}")
@@ -133,7 +135,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--train-iter", type=positive_int, default=None, metavar="N",
                         help="EM iterations at most (default: training's, 100)")
     parser.add_argument("--jobs", type=positive_int, default=None, metavar="N",
-                        help="training processes (default: all cores)")
+                        help="training processes, and --protocol field's prediction "
+                             "processes (default: all cores)")
     parser.add_argument("--plots", type=non_negative_int, default=4, metavar="N",
                         help="cases plotted per scene (default 4; 0: no plots)")
 
@@ -160,51 +163,6 @@ def run(args: argparse.Namespace) -> int:
     except (RealdataError, TrackFormatError) as exc:
         sys.stderr.write(f"{PROG}: error: {' '.join(str(exc).split())}\n")
         return 2
-
-
-# -- libraries --------------------------------------------------------------------------------
-
-def _fingerprint(files: list[Path]) -> list[list]:
-    return [[f"{p.parent.name}/{p.name}", p.stat().st_size] for p in files]
-
-
-def realdata_library(out_dir: Path, data_dir: Path, scenes: list[str], files: dict, args,
-                     log):
-    """The real-data library trained on ``scenes``, from the cache under ``out_dir`` or
-    trained (and cached); ``(library, seconds, cached)``."""
-    from policies.primitives.library import PrimitiveLibrary
-    from policies.realdata import build_realdata_library
-
-    training = {}
-    if args.train_states is not None:
-        training["n_states"] = args.train_states
-    if args.train_iter is not None:
-        training["n_iter"] = args.train_iter
-    spec = {"scenes": scenes, "seed": args.seed, "max_pairs": args.max_pairs or None,
-            "training": training,
-            "files": _fingerprint([p for s in scenes for p in files[s]])}
-    digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
-    stem = (f"real_{'+'.join(scenes)}_seed{args.seed}_pairs{args.max_pairs or 'all'}_"
-            f"{digest}")
-    path = out_dir / "libraries" / stem
-    if path.with_suffix(".npz").exists() and path.with_suffix(".json").exists():
-        t0 = time.perf_counter()
-        return PrimitiveLibrary.load(path), time.perf_counter() - t0, True
-    path.parent.mkdir(parents=True, exist_ok=True)
-    log(f"training a real-data library on {', '.join(scenes)} "
-        f"(at most {args.max_pairs or 'all'} encounters) ...")
-    t0 = time.perf_counter()
-    library = build_realdata_library(data_dir, scenes, seed=args.seed,
-                                     max_pairs=args.max_pairs or None, n_jobs=args.jobs,
-                                     training=training or None, path=path)
-    return library, time.perf_counter() - t0, False
-
-
-def synthetic_library(path):
-    from policies.primitives import load_default_library
-    from policies.primitives.library import PrimitiveLibrary
-
-    return load_default_library() if path is None else PrimitiveLibrary.load(path)
 
 
 # -- the run ----------------------------------------------------------------------------------

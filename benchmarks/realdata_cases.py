@@ -107,9 +107,14 @@ def scene_cases(files, scene: str, max_pairs: int, seed: int):
     return cases, found, len(pairs), dropped
 
 
-def observed_views(observed: np.ndarray, window: int):
+def observed_views(observed: np.ndarray, window: int, joints: bool = True,
+                   step_dt: float = STEP_DT):
     """100 Hz :class:`View` of the partner and the observer from their (2, 8, 2) observed
-    positions, as the pairs resample tracks (same spline, heading and state vector)."""
+    positions, as the pairs resample tracks (same spline, heading and state vector).
+
+    ``joints=False`` leaves the 20 joint dims at zero instead of running the gait model: the
+    HMM predictions score only the trunk velocity and partner dims (``HmmPredictor``'s
+    default dims, the reasoner's ``velocity_partner``), so they predict the same, faster."""
     # The pairs' private helpers, so that test inputs are resampled exactly as the real-data
     # primitives' training sequences were.
     from policies.history import Window
@@ -118,10 +123,11 @@ def observed_views(observed: np.ndarray, window: int):
     from policies.recursive import View
     from recursive_crowd_env.constants import DT
     from recursive_crowd_env.kinematics import state_sequence
+    from recursive_crowd_env.state_vector import partner_reference, trunk_velocity
 
     n = observed.shape[1]
-    t = np.arange(n) * STEP_DT
-    grid = np.arange((n - 1) * FRAMES_PER_STEP + 1) * DT
+    t = np.arange(n) * step_dt
+    grid = np.arange(int(np.floor((n - 1) * step_dt / DT + 1e-6)) + 1) * DT
     smoothing = PairParams().smoothing
     pos, vel, head, yaw, anchors, goals = [], [], [], [], [], []
     for k in (0, 1):
@@ -144,9 +150,15 @@ def observed_views(observed: np.ndarray, window: int):
     views = []
     for k in (0, 1):
         o = 1 - k
-        x = state_sequence(pos[k][w_], head[k][w_], vel[k][w_], yaw[k][w_], pos[o][w_],
-                           head[o][w_], dt=DT, frame="reference", start=anchors[k],
-                           goal=goals[k])
+        if joints:
+            x = state_sequence(pos[k][w_], head[k][w_], vel[k][w_], yaw[k][w_], pos[o][w_],
+                               head[o][w_], dt=DT, frame="reference", start=anchors[k],
+                               goal=goals[k])
+        else:
+            x = np.zeros((steps.size, 26))
+            x[:, 0:3] = trunk_velocity(head[k][w_], vel[k][w_], yaw[k][w_])
+            x[:, 23:26] = partner_reference(anchors[k], goals[k], pos[k][w_], pos[o][w_],
+                                            head[o][w_])
         w = Window(steps.copy(), pos[k][w_].copy(), head[k][w_].copy(), vel[k][w_].copy(),
                    x[:, 0:3].copy(), x[:, 3:23].copy())
         views.append(View(w, anchors[k], goals[k]))

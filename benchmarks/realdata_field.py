@@ -20,9 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from .realdata_cases import STEP_DT, RealdataError, discover_scenes, rounded, scene_cases
-from .realdata_crowd import CROWD_METHODS, NEIGHBOUR_RANGE, SUBSTEP, crowd_predictions
+from .realdata_crowd import NEIGHBOUR_RANGE, SUBSTEP
 from .realdata_windows import (
-    BASELINES,
     GROUP_DISTANCE,
     GROUP_VELOCITY,
     INTERACTION_DISTANCE,
@@ -41,26 +40,28 @@ SUBSETS = ("all", "moving", "interacting", "encounters")
 ETH_REAL = "eth@0.667s"
 
 
-def scene_errors(files, dt: float, crowd: bool = True, log=lambda message: None) -> dict:
-    """``{"people": (W,) str, "keys": (W,) (file, id, first frame), "moving", "interacting":
-    (W,) bool, "ade"/"fde": {method: (W,)}}`` over the windows of a scene's files read at
-    ``dt`` s per step; ``crowd`` adds social force and ORCA."""
+def scene_windows(files, dt: float) -> list:
+    """``[(file name, Windows)]`` of a scene's files read at ``dt`` s per step."""
     from policies.realdata import load_tracks
 
+    return [(path.name, extract_windows(load_tracks(path, dt=dt))) for path in files]
+
+
+def scene_errors(windows: list, predictions: list) -> dict:
+    """``{"people": (W,) str, "keys": (W,) (file, id, first frame), "moving", "interacting":
+    (W,) bool, "ade"/"fde": {method: (W,)}}`` over a scene's ``windows`` ``[(file name,
+    Windows)]``, with the baselines and the further ``predictions`` ``[{method: (W_f, 12,
+    2)}]`` of each file."""
     out = {"people": [], "keys": [], "moving": [], "interacting": [], "ade": {}, "fde": {}}
-    for path in files:
-        windows = extract_windows(load_tracks(path, dt=dt))
-        out["people"].extend(f"{path.name}:{p}" for p in windows.people)
-        out["keys"].extend((path.name, int(p), int(f))
-                           for p, f in zip(windows.people, windows.frames, strict=True))
-        out["moving"].append(windows.moving)
-        out["interacting"].append(windows.interacting)
-        future = windows.positions[:, N_OBS:]
-        preds = baseline_predictions(windows.positions[:, :N_OBS])
-        if crowd:
-            t0 = time.perf_counter()
-            preds.update(crowd_predictions(windows, N_OBS, N_PRED))
-            log(f"{path.name}: social force and ORCA in {time.perf_counter() - t0:.1f} s")
+    for (name, w), extra in zip(windows, predictions, strict=True):
+        out["people"].extend(f"{name}:{p}" for p in w.people)
+        out["keys"].extend((name, int(p), int(f)) for p, f in zip(w.people, w.frames,
+                                                                  strict=True))
+        out["moving"].append(w.moving)
+        out["interacting"].append(w.interacting)
+        future = w.positions[:, N_OBS:]
+        preds = baseline_predictions(w.positions[:, :N_OBS])
+        preds.update(extra)
         for method, pred in preds.items():
             ade, fde = displacement_errors(pred, future)
             out["ade"].setdefault(method, []).append(ade)
@@ -131,18 +132,44 @@ def mean_entry(scenes: dict, names: list[str]) -> dict:
 
 
 def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = True,
-                 crowd: bool = True, log=lambda message: None) -> dict:
-    """The ``realdata.json`` of the field's protocol (see the module's docstring)."""
+                 crowd: bool = True, hmm_libraries=None, jobs: int | None = 1,
+                 log=lambda message: None) -> dict:
+    """The ``realdata.json`` of the field's protocol (see the module's docstring).
+
+    ``hmm_libraries(folder, train_folders, files)`` gives the ``{name: PrimitiveLibrary}`` the HMM
+    methods of a test scene ``folder`` use (``hmm_level0_<name>``, ``hmm_level1_<name>``),
+    trained on ``train_folders`` at most (``files``: ``{folder: [paths]}``); None: no HMM
+    methods. ``jobs``: processes for the
+    crowd simulations and HMM predictions (None: every core)."""
     from policies.realdata.loaders import ETH_BIWI_DT
 
+    from .realdata_field_jobs import run_field_jobs
+
+    t0 = time.perf_counter()
     tests, files, notes = discover_scenes(data_dir, test_scenes)
     runs = [(scene, scene, STEP_DT) for scene in tests]
     if "eth" in tests:
         runs.insert(tests.index("eth") + 1, (ETH_REAL, "eth", ETH_BIWI_DT))
+    windows = {name: scene_windows(files[folder], dt) for name, folder, dt in runs}
+    log(f"windows cut in {time.perf_counter() - t0:.1f} s")
+    libraries, objects, library_info = {}, {}, {}
+    if hmm_libraries is not None:
+        for name, folder, _ in runs:
+            train = [s for s in files if s != folder]
+            for lib_name, lib in hmm_libraries(folder, train, files).items():
+                key = next((k for k, o in objects.items() if o is lib), f"{lib_name}:{folder}")
+                objects[key] = lib
+                libraries.setdefault(name, []).append(key)
+                library_info.setdefault(lib_name, {})[folder] = {
+                    "primitives": len(lib), "checksum": lib.checksum,
+                    "train_scenes": None if lib_name == "synthetic" else train}
+    t1 = time.perf_counter()
+    heavy = run_field_jobs(windows, libraries, objects, crowd=crowd, jobs=jobs, log=log)
+    log(f"crowd and HMM predictions in {time.perf_counter() - t1:.1f} s")
     scenes = {}
     for name, folder, dt in runs:
-        t0 = time.perf_counter()
-        errors = scene_errors(files[folder], dt, crowd, log)
+        extra = [heavy.get((name, f), {}) for f in range(len(windows[name]))]
+        errors = scene_errors(windows[name], extra)
         n = len(errors["people"])
         scenes[name] = {
             "all": subset_cell(errors, np.ones(n, dtype=bool), seed),
@@ -152,7 +179,7 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
         if encounters and dt == STEP_DT:
             scenes[name]["encounters"] = subset_cell(
                 errors, encounter_mask(files[folder], folder, errors["keys"], seed), seed)
-        log(f"{name}: {n} windows in {time.perf_counter() - t0:.1f} s")
+        log(f"{name}: {n} windows")
     averaged = [name for name, _, dt in runs if dt == STEP_DT]
     if averaged:
         scenes["mean"] = mean_entry(scenes, averaged)
@@ -182,6 +209,18 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
                                 "function, desired velocity the last observed step's, among "
                                 "the others moving at constant velocity",
                 "orca": "the same with the project's ORCA function",
+                "hmm_level0_<library>": "the HMM level-0 prediction (self-only recognition "
+                                        "of the last 1 s at 100 Hz, 2 s synthesis, then the "
+                                        "synthesised final velocity)",
+                "hmm_level1_<library>": "level 1 on interacting windows (the person responds "
+                                        "to the one the interaction test found, predicted "
+                                        "by constant velocity); level 0 elsewhere",
+            },
+            "libraries": {
+                "synthetic": "the shipped synthetic library",
+                "real": "real-data library trained on every other scene folder (including "
+                        "train_only), 100 encounters drawn by the seed",
+                "per_scene": library_info,
             },
             "crowd_simulation": {"substep_s": SUBSTEP, "neighbour_range_m": NEIGHBOUR_RANGE,
                                  "driven_by": "the pure functions of policies.baselines "
@@ -208,7 +247,9 @@ def format_field_table(report: dict) -> str:
         lines += [f"**{subset}** (ADE / FDE, m; [95 % interval of ADE])", "",
                   "| method | " + " | ".join(present) + " |",
                   "|---|" + "---|" * len(present)]
-        for method in BASELINES + CROWD_METHODS:
+        methods = list(dict.fromkeys(m for s in present
+                                     for m in report["scenes"][s][subset]["methods"]))
+        for method in methods:
             row = []
             for s in present:
                 m = report["scenes"][s][subset]["methods"].get(method)
@@ -229,16 +270,42 @@ def format_field_table(report: dict) -> str:
 
 def run_field(args) -> int:
     """``realdata --protocol field``: write ``OUT/realdata.json`` and print the tables."""
+    from .realdata_libraries import realdata_library, synthetic_library
+
     t_start = time.perf_counter()
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
 
     def log(message):
         sys.stderr.write(f"[realdata field {time.perf_counter() - t_start:6.1f} s] "
                          f"{message}\n")
+        sys.stderr.flush()
+
+    synthetic = synthetic_library(args.synthetic_library)
+    trained: dict = {}
+
+    def hmm_libraries(folder, train, files):
+        libs = {"synthetic": synthetic}
+        if not getattr(args, "no_realdata_library", False) and train:
+            if tuple(train) not in trained:
+                try:
+                    trained[tuple(train)], seconds, cached = realdata_library(
+                        out_dir, Path(args.data), train, files, args, log)
+                except ValueError as exc:  # no encounters to train on
+                    trained[tuple(train)], seconds, cached = None, 0.0, False
+                    log(f"{folder}: no real-data library ({exc})")
+                else:
+                    log(f"{folder}: real-data library "
+                        f"({'cached' if cached else f'trained in {seconds:.0f} s'})")
+            if trained[tuple(train)] is not None:
+                libs["real"] = trained[tuple(train)]
+        return libs
 
     report = field_report(Path(args.data), args.test_scene, args.seed,
-                          crowd=not getattr(args, "no_crowd", False), log=log)
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
+                          crowd=not getattr(args, "no_crowd", False),
+                          hmm_libraries=None if getattr(args, "no_hmm", False)
+                          else hmm_libraries, jobs=args.jobs, log=log)
+    report["timings_s"] = {"total": round(time.perf_counter() - t_start, 1)}
     with open(out_dir / "realdata.json", "w", encoding="utf-8") as fh:
         json.dump(report, fh, indent=1)
         fh.write("\n")

@@ -47,7 +47,10 @@ class Windows:
     """The windows of one file. ``positions`` (W, 20, 2) m, steps 0-7 observed; ``people``
     (W,) pedestrian ids; ``frames`` (W,) video frame of each window's first step;
     ``moving``, ``interacting`` (W,) bool; ``neighbours`` a list of W arrays (K, 2, 2): the
-    others' positions at the last two observed steps (for the crowd-driven baselines)."""
+    others' positions at the last two observed steps (for the crowd-driven baselines);
+    ``partners`` (W, 8, 2): the observed positions of the person an ``interacting`` window
+    interacts with (:func:`interaction_partner`), NaN where untracked and in the other
+    windows."""
 
     source: str
     dt: float
@@ -57,6 +60,7 @@ class Windows:
     moving: np.ndarray
     interacting: np.ndarray
     neighbours: list
+    partners: np.ndarray
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
@@ -91,6 +95,7 @@ def extract_windows(track_file, dt: float | None = None) -> Windows:
     length = N_OBS + N_PRED
     tracked = np.isfinite(grid[..., 0])
     positions, people, starts, moving, interacting, neighbours = [], [], [], [], [], []
+    partners = []
     if n_frames >= length:
         # full[s, j]: person j tracked over the 20 steps starting at s.
         run = np.lib.stride_tricks.sliding_window_view(tracked, length, axis=0).all(axis=-1)
@@ -102,14 +107,18 @@ def extract_windows(track_file, dt: float | None = None) -> Windows:
             people.append(ids[j])
             starts.append(first + s * track_file.frame_step)
             moving.append(mean_speed(window[:N_OBS], dt) >= MOVING_SPEED)
-            interacting.append(is_interacting(window[:N_OBS], grid[s:obs_end + 1, others], dt))
+            k = interaction_partner(window[:N_OBS], grid[s:obs_end + 1, others], dt)
+            interacting.append(k is not None)
+            partners.append(np.full((N_OBS, 2), np.nan) if k is None
+                            else grid[s:obs_end + 1, others[k]])
             neighbours.append(np.transpose(grid[obs_end - 1:obs_end + 1, others], (1, 0, 2))
                               [np.all(tracked[obs_end - 1:obs_end + 1, others], axis=0)])
     return Windows(
         str(track_file.path.name), dt,
         np.array(positions).reshape(-1, length, 2), np.array(people, dtype=np.int64),
         np.array(starts, dtype=np.int64), np.array(moving, dtype=bool),
-        np.array(interacting, dtype=bool), neighbours)
+        np.array(interacting, dtype=bool), neighbours,
+        np.array(partners, dtype=float).reshape(-1, N_OBS, 2))
 
 
 def _others(grid, tracked, s, j) -> np.ndarray:
@@ -141,16 +150,25 @@ def is_interacting(observed: np.ndarray, others: np.ndarray, dt: float) -> bool:
     """Whether the constant-velocity futures of the person ``observed`` (N, 2) and of one of
     ``others`` (N, K, 2, NaN where untracked) come within :data:`INTERACTION_DISTANCE` in the
     next :data:`INTERACTION_HORIZON` s, group members excluded."""
+    return interaction_partner(observed, others, dt) is not None
+
+
+def interaction_partner(observed: np.ndarray, others: np.ndarray, dt: float) -> int | None:
+    """Index into ``others`` (N, K, 2) of the one whose constant-velocity future comes closest
+    to the person's, when within :data:`INTERACTION_DISTANCE` (see :func:`is_interacting`);
+    None when nobody does."""
     steps = np.arange(1, int(np.floor(INTERACTION_HORIZON / dt + 1e-9)) + 1)[:, None]
     own = observed[-1] + steps * (observed[-1] - observed[-2])
+    best, best_gap = None, INTERACTION_DISTANCE
     for k in range(others.shape[1]):
         other = others[:, k]
         if not np.all(np.isfinite(other[-2:])) or is_group(observed, other, dt):
             continue
         theirs = other[-1] + steps * (other[-1] - other[-2])
-        if np.hypot(*(own - theirs).T).min() < INTERACTION_DISTANCE:
-            return True
-    return False
+        gap = float(np.hypot(*(own - theirs).T).min())
+        if gap < best_gap:
+            best, best_gap = k, gap
+    return best
 
 
 # -- baselines --------------------------------------------------------------------------------

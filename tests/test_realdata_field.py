@@ -13,8 +13,10 @@ import pytest
 from benchmarks import realdata as rd
 from benchmarks import realdata_windows as rw
 from benchmarks.realdata_crowd import CROWD_METHODS
+from benchmarks.realdata_hmm import method_names
 from policies.realdata import load_tracks
 
+HMM_METHODS = tuple(method_names("synthetic"))
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "pedestrians"
 
 
@@ -144,7 +146,8 @@ def test_field_report_schema(tmp_path, capsys):
                              + rng.normal(0, 0.02, (24, 2)))
         write_tracks(root / name / f"{name}.txt", tracks)
     out = tmp_path / "out"
-    assert rd.main(["--protocol", "field", "--data", str(root), "--out", str(out)]) == 0
+    assert rd.main(["--protocol", "field", "--data", str(root), "--out", str(out),
+                    "--no-realdata-library", "--jobs", "1"]) == 0
     report = json.loads((out / "realdata.json").read_text())
     assert set(report) >= {"protocol", "scenes"}
     assert set(report["scenes"]) == {"plaza", "mall", "mean"}
@@ -157,7 +160,8 @@ def test_field_report_schema(tmp_path, capsys):
         for subset, cell in cells.items():
             assert isinstance(cell["n_windows"], int) and isinstance(cell["n_people"], int)
             assert cell["n_windows"] <= cells["all"]["n_windows"]
-            assert set(cell["methods"]) == set(rw.BASELINES + CROWD_METHODS), subset
+            assert set(cell["methods"]) == set(rw.BASELINES + CROWD_METHODS + HMM_METHODS), \
+                subset
             for method, m in cell["methods"].items():
                 if not cell["n_windows"]:
                     continue
@@ -216,3 +220,40 @@ def test_primitive_variants_reduce_to_constant_velocity_on_a_straight_synthesis(
     # Past its end the path continues at the velocity given.
     tail = extend_at(path - last, observed[-1], np.array([1.0, 0.5]))
     assert np.allclose(tail[-1], observed[-1] + (path[-1] - last) + 2.8 * np.array([1.0, 0.5]))
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"the shared ETH/UCY data are not at {SHARED}")
+@pytest.mark.parametrize("dt", [0.4, 0.4 * 10 / 6])
+def test_fast_hmm_path_predicts_what_the_slow_one_does(dt):
+    # The field protocol's HMM predictions skip the gait model, recognise without the forward
+    # of every primitive and cache the synthesis: on real windows, interacting or not, at
+    # both eth steps, every predicted position must be the slow path's.
+    from benchmarks.realdata_hmm import FieldHmm
+    from policies.primitives import load_default_library
+
+    windows = rw.extract_windows(load_tracks(SHARED / "zara1" / "crowds_zara01.txt", dt=dt))
+    pick = np.r_[np.flatnonzero(windows.interacting)[:5], np.flatnonzero(~windows.interacting)[:3]]
+    args = (windows.positions[pick], windows.interacting[pick], windows.partners[pick], dt)
+    library = load_default_library()
+    fast = FieldHmm(library).predict(*args)
+    slow = FieldHmm(library, fast=False).predict(*args)
+    assert set(fast) == {"hmm_level0", "hmm_level1"}
+    for level in fast:
+        assert np.all(np.isfinite(fast[level]))
+        assert np.array_equal(fast[level], slow[level]), level
+    # level 1 responds where the interaction test fires and is level 0 elsewhere
+    n = 5
+    assert np.array_equal(fast["hmm_level1"][n:], fast["hmm_level0"][n:])
+    assert not np.array_equal(fast["hmm_level1"][:n], fast["hmm_level0"][:n])
+
+
+def test_interaction_partner_is_the_closest_constant_velocity_approach():
+    observed = straight([0, 0], [1.0, 0], 8)
+    # two others on a collision course, the second closer; one far away
+    far = straight([0, 50], [1.0, 0], 8)
+    near = straight([12, 1.0], [-1.0, 0], 8)
+    nearer = straight([12, 0.2], [-1.0, 0], 8)
+    others = np.stack([far, near, nearer], axis=1)
+    assert rw.interaction_partner(observed, others, 0.4) == 2
+    assert rw.interaction_partner(observed, others[:, :1], 0.4) is None
+    assert rw.is_interacting(observed, others, 0.4)
