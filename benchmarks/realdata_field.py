@@ -132,15 +132,17 @@ def mean_entry(scenes: dict, names: list[str]) -> dict:
 
 
 def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = True,
-                 crowd: bool = True, hmm_libraries=None, jobs: int | None = 1,
-                 log=lambda message: None) -> dict:
+                 crowd: bool = True, hmm_libraries=None, window_primitives: bool = True,
+                 jobs: int | None = 1, log=lambda message: None) -> dict:
     """The ``realdata.json`` of the field's protocol (see the module's docstring).
 
     ``hmm_libraries(folder, train_folders, files)`` gives the ``{name: PrimitiveLibrary}`` the HMM
     methods of a test scene ``folder`` use (``hmm_level0_<name>``, ``hmm_level1_<name>``),
     trained on ``train_folders`` at most (``files``: ``{folder: [paths]}``); None: no HMM
     methods. ``jobs``: processes for the
-    crowd simulations and HMM predictions (None: every core)."""
+    crowd simulations and HMM predictions (None: every core). ``window_primitives``: the
+    method of :mod:`benchmarks.realdata_window_primitives`, learned from the other scene
+    folders."""
     from policies.realdata.loaders import ETH_BIWI_DT
 
     from .realdata_field_jobs import run_field_jobs
@@ -166,9 +168,12 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
     t1 = time.perf_counter()
     heavy = run_field_jobs(windows, libraries, objects, crowd=crowd, jobs=jobs, log=log)
     log(f"crowd and HMM predictions in {time.perf_counter() - t1:.1f} s")
+    learned = _window_primitives(windows, runs, files, seed, log) if window_primitives else {}
     scenes = {}
     for name, folder, dt in runs:
         extra = [heavy.get((name, f), {}) for f in range(len(windows[name]))]
+        for f, preds in enumerate(learned.get(name, [])):
+            extra[f].update(preds)
         errors = scene_errors(windows[name], extra)
         n = len(errors["people"])
         scenes[name] = {
@@ -209,6 +214,12 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
                                 "function, desired velocity the last observed step's, among "
                                 "the others moving at constant velocity",
                 "orca": "the same with the project's ORCA function",
+                "window_primitives_cv_correction": "primitives of task-shaped windows "
+                                                   "(3.2 s + 4.8 s) learned from the other "
+                                                   "scenes, the posterior-weighted lateral "
+                                                   "correction to constant velocity in its "
+                                                   "frame, on interacting windows; constant "
+                                                   "velocity elsewhere",
                 "hmm_level0_<library>": "the HMM level-0 prediction (self-only recognition "
                                         "of the last 1 s at 100 Hz, 2 s synthesis, then the "
                                         "synthesised final velocity)",
@@ -233,6 +244,28 @@ def field_report(data_dir, test_scenes=None, seed: int = 0, encounters: bool = T
         "notes": notes,
         "scenes": scenes,
     }
+
+
+def _window_primitives(windows: dict, runs: list, files: dict, seed: int, log) -> dict:
+    """``{run: [{METHOD: (W_f, 12, 2)}]}``: the window primitives of each test folder, learned
+    from the interacting windows of every other folder (at 0.4 s per step)."""
+    from . import realdata_window_primitives as wp
+
+    by_folder = {name: [w for _, w in windows[name]] for name, _, dt in runs if dt == STEP_DT}
+    for folder in files:
+        if folder not in by_folder:
+            by_folder[folder] = [w for _, w in scene_windows(files[folder], STEP_DT)]
+    out, models = {}, {}
+    for name, folder, _ in runs:
+        if folder not in models:
+            train = [w for other, ws in by_folder.items() if other != folder for w in ws]
+            if not any(w.interacting.any() for w in train):
+                continue
+            t0 = time.perf_counter()
+            models[folder] = wp.fit(train, seed)
+            log(f"{folder}: window primitives learned in {time.perf_counter() - t0:.1f} s")
+        out[name] = [{wp.METHOD: wp.predict(models[folder], w)} for _, w in windows[name]]
+    return out
 
 
 def format_field_table(report: dict) -> str:
