@@ -259,50 +259,18 @@ def _window_primitives(windows: dict, runs: list, files: dict, seed: int, log) -
     for name, folder, _ in runs:
         if folder not in models:
             train = [w for other, ws in by_folder.items() if other != folder for w in ws]
-            if not any(w.interacting.any() for w in train):
-                continue
             t0 = time.perf_counter()
-            models[folder] = wp.fit(train, seed)
+            # no interacting window to learn from: constant velocity throughout
+            models[folder] = wp.fit(train, seed) if any(w.interacting.any() for w in train) \
+                else None
             log(f"{folder}: window primitives learned in {time.perf_counter() - t0:.1f} s")
         out[name] = [{wp.METHOD: wp.predict(models[folder], w)} for _, w in windows[name]]
     return out
 
 
-def format_field_table(report: dict) -> str:
-    """Markdown: ADE / FDE (m) per method and scene, one table per subset, with windows and
-    people per cell."""
-    names = list(report["scenes"])
-    lines = []
-    for subset in SUBSETS:
-        present = [s for s in names if subset in report["scenes"][s]]
-        if not present:
-            continue
-        lines += [f"**{subset}** (ADE / FDE, m; [95 % interval of ADE])", "",
-                  "| method | " + " | ".join(present) + " |",
-                  "|---|" + "---|" * len(present)]
-        methods = list(dict.fromkeys(m for s in present
-                                     for m in report["scenes"][s][subset]["methods"]))
-        for method in methods:
-            row = []
-            for s in present:
-                m = report["scenes"][s][subset]["methods"].get(method)
-                if not m or m["ade"] is None:
-                    row.append("-")
-                    continue
-                text = f"{m['ade']:.2f} / {m['fde']:.2f}"
-                if m.get("ade_ci95"):  # the mean over scenes has none
-                    text += f" [{m['ade_ci95'][0]:.2f}, {m['ade_ci95'][1]:.2f}]"
-                row.append(text)
-            lines.append(f"| {method} | " + " | ".join(row) + " |")
-        lines.append("| windows (people) | " + " | ".join(
-            f"{report['scenes'][s][subset]['n_windows']} "
-            f"({report['scenes'][s][subset]['n_people']})" for s in present) + " |")
-        lines.append("")
-    return "\n".join(lines) + "\n"
-
-
 def run_field(args) -> int:
     """``realdata --protocol field``: write ``OUT/realdata.json`` and print the tables."""
+    from .realdata_field_tables import format_field_table
     from .realdata_libraries import realdata_library, synthetic_library
 
     t_start = time.perf_counter()

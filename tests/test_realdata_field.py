@@ -16,7 +16,7 @@ from benchmarks.realdata_crowd import CROWD_METHODS
 from benchmarks.realdata_hmm import method_names
 from policies.realdata import load_tracks
 
-HMM_METHODS = tuple(method_names("synthetic"))
+HMM_METHODS = tuple(method_names("synthetic")) + ("window_primitives_cv_correction",)
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "pedestrians"
 
 
