@@ -93,7 +93,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--protocol", choices=("encounters", "field"), default="encounters",
                         help="encounters: the two-person encounters with the HMM predictions "
                              "(default); field: every window of every pedestrian with the "
-                             "baselines, subsets all/moving/interacting/encounters")
+                             "baselines, the HMM methods and the window primitives, subsets "
+                             "all/moving/interacting/encounters")
     parser.add_argument("--no-crowd", action="store_true",
                         help="--protocol field: skip the social-force and ORCA predictions")
     parser.add_argument("--no-hmm", action="store_true",

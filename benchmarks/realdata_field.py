@@ -8,6 +8,13 @@
 and ``"mean"`` over the scenes named in its ``"scenes"`` entry. eth is tested twice: ``eth``
 read at the conventional 0.4 s per step and ``eth@0.667s`` at its real step (same windows and
 ADE; the subsets' speeds and the interaction horizon change).
+
+Methods: the baselines of :mod:`benchmarks.realdata_windows` and :mod:`benchmarks.realdata_crowd`,
+the HMM methods of :mod:`benchmarks.realdata_hmm` (``hmm_level0_<library>``,
+``hmm_level1_<library>``, the synthetic library and a real-data one trained on the other scene
+folders) and the window primitives of :mod:`benchmarks.realdata_window_primitives`, learned
+from the other scene folders. The costly predictions run in worker processes
+(:mod:`benchmarks.realdata_field_jobs`).
 """
 
 from __future__ import annotations
