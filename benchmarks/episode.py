@@ -191,7 +191,7 @@ def compact_record(record, stride: int = RECORD_STRIDE) -> dict[str, Any]:
                     predicted.append({"agent": agent, "target": target, "step": d.get("step"),
                                       "path": np.round(arr[:, :2], 3).tolist()})
         decisions[agent] = kept
-    return {
+    out = {
         "stride": stride,
         "rows": rows,
         "dt": float(record.dt),
@@ -208,6 +208,13 @@ def compact_record(record, stride: int = RECORD_STRIDE) -> dict[str, Any]:
         "decisions": decisions,
         "predicted": predicted,
     }
+    if record.obstacles or record.doors:
+        out["obstacles"] = record.obstacles
+        out["doors"] = record.doors
+        out["obstacle_contacts"] = [
+            [int(step), a, *np.round(positions[step + 1, index[a]], 3).tolist()]
+            for step, a in record.obstacle_contacts]
+    return out
 
 
 def _small(value) -> bool:

@@ -31,11 +31,16 @@ SCALAR_METRICS: tuple[str, ...] = (
     "personal_space_intrusion",
     "level_estimation_unscored",
     "error",
+    "obstacle_collision",
+    "throughput",
 )
 
 # The scalar metrics that are, by definition, 0 or 1 in each episode (did it collide, did it
 # fail): Wilson intervals. Success and timeout are fractions of walkers, so not among them.
-BINARY_METRICS: tuple[str, ...] = ("collision", "error")
+BINARY_METRICS: tuple[str, ...] = ("collision", "error", "obstacle_collision")
+
+OBSTACLE_METRICS: tuple[str, ...] = ("obstacle_collision", "throughput")
+"""The metrics that only worlds with obstacles (or door lines) give a value."""
 
 
 def interval_kind(metric: str) -> str:
@@ -63,6 +68,12 @@ METRIC_DEFINITIONS: dict[str, str] = {
                                  "scored because the target never published its level "
                                  "(estimates).",
     "error": "Fraction of episodes ended early by an exception in a policy (0-1).",
+    "obstacle_collision": "Fraction of episodes in which some walker came into contact with a "
+                          "static obstacle (0-1; walls of the world's square do not count; "
+                          "only for worlds with obstacles).",
+    "throughput": "Walkers through the scenario's door or exit lines per second: (k - 1) / "
+                  "(t_k - t_1) over the first crossings t_1 <= ... <= t_k of the k walkers "
+                  "that crossed (k >= 2; only for scenarios with door lines) (walkers/s).",
     "level_estimation_accuracy": "Fraction of level estimates equal to the level the target "
                                  "acted at over the window the estimate looked at (the level in "
                                  "effect for most of its steps), pooled over all estimates "
@@ -116,6 +127,10 @@ def episode_metrics(record, collision_distance: float = 0.5,
         "path_length_ratio": _path_length_ratio(record, positions, goal_row, reached),
         "error": 0.0 if record.error is None else 1.0,
     }
+    has_obstacles = bool(getattr(record, "obstacles", None))
+    out["obstacle_collision"] = (1.0 if record.obstacle_contacts else 0.0) if has_obstacles \
+        else math.nan
+    out["throughput"] = door_throughput(positions, active, getattr(record, "doors", ()), dt)
     out["min_distance"], out["personal_space_intrusion"] = _proximity(
         positions, active, collision_distance + intrusion_gap)
 
@@ -142,6 +157,34 @@ def episode_metrics(record, collision_distance: float = 0.5,
         }
     out["per_policy"] = per_policy
     return out
+
+
+def door_throughput(positions: np.ndarray, active: np.ndarray, doors, dt: float) -> float:
+    """Walkers per second through the ``doors`` (see ``METRIC_DEFINITIONS["throughput"]``)
+    from the (T+1, N, 2) ``positions`` (m) of walkers ``active`` (T+1, N); NaN when fewer than
+    two crossed or there is no door."""
+    if not doors or positions.shape[0] < 2:
+        return math.nan
+    a, b = positions[:-1], positions[1:]  # (T, N, 2): each walker's move on each step
+    moved = active[:-1] & active[1:]
+    crossed = np.zeros(moved.shape, dtype=bool)
+    for door in doors:
+        p, q = np.asarray(door, dtype=float)
+        d = q - p
+
+        m = b - a
+        # The move and the door cross when each one's ends lie on opposite sides of the other.
+        s1 = np.sign(d[0] * (a[..., 1] - p[1]) - d[1] * (a[..., 0] - p[0]))
+        s2 = np.sign(d[0] * (b[..., 1] - p[1]) - d[1] * (b[..., 0] - p[0]))
+        s3 = np.sign(m[..., 0] * (p[1] - a[..., 1]) - m[..., 1] * (p[0] - a[..., 0]))
+        s4 = np.sign(m[..., 0] * (q[1] - a[..., 1]) - m[..., 1] * (q[0] - a[..., 0]))
+        crossed |= (s1 * s2 < 0) & (s3 * s4 <= 0)
+    crossed &= moved
+    first = np.where(crossed.any(axis=0), crossed.argmax(axis=0), -1)
+    times = np.sort((first[first >= 0] + 1) * dt)
+    if times.size < 2 or times[-1] <= times[0]:
+        return math.nan
+    return float((times.size - 1) / (times[-1] - times[0]))
 
 
 def _goal_row(goal_step, steps: int) -> int:

@@ -56,8 +56,11 @@ def trajectory_png(episode: dict[str, Any], path: Path, title: str | None = None
         names = record.get("policy_names", {})
         labels = [f"{a} ({names.get(a, '?')})" for a in agents]
     collisions = [(c[3], c[4]) for c in record.get("collisions", ())]
+    collisions += [(c[2], c[3]) for c in record.get("obstacle_contacts", ())]
     goals = np.asarray(record["goals"], dtype=float)
-    points = np.concatenate([positions[active], goals] + [p for _, p in predicted])
+    obstacles = record.get("obstacles", ())
+    points = np.concatenate([positions[active], goals] + [p for _, p in predicted]
+                            + [np.asarray(p, dtype=float) for p in obstacles])
     span = np.ptp(points, axis=0)
     # Paths are drawn to scale (equal aspect), so a head-on encounter, 10 m long and 1 m wide,
     # would be a thin strip: widen the narrow axis with matplotlib's own margin setting.
@@ -72,7 +75,8 @@ def trajectory_png(episode: dict[str, Any], path: Path, title: str | None = None
     with matplotlib.rc_context({**margins, "axes.titlesize": "medium"}):
         # Rows are 0.1 s apart already; predicted paths are drawn from their own points.
         return save_paths_png(path, positions, active=active, goals=goals, labels=list(labels),
-                              predicted=predicted, collisions=collisions, title=title, every=1)
+                              predicted=predicted, collisions=collisions, title=title, every=1,
+                              obstacles=obstacles, doors=record.get("doors", ()))
 
 
 def episode_title(summary: dict[str, Any], episode: dict[str, Any],

@@ -17,6 +17,7 @@ from .intervals import binary_summary
 from .metrics import (
     BINARY_METRICS,
     METRIC_DEFINITIONS,
+    OBSTACLE_METRICS,
     SCALAR_METRICS,
     aggregate,
     format_table,
@@ -32,6 +33,13 @@ TABLE_METRICS: tuple[str, ...] = ("collision", "error", "success", "timeout", "t
                                   "path_length_ratio", "min_distance",
                                   "personal_space_intrusion", "level_estimation_accuracy")
 PER_WALKER_RATES: tuple[str, ...] = ("yielded", "collided", "reached_goal")
+
+
+def table_metrics(summaries: Sequence[dict[str, Any]]) -> tuple[str, ...]:
+    """:data:`TABLE_METRICS`, with the obstacle metrics after ``collision`` when one of the
+    ``metrics`` blocks of ``summaries`` gives them a value (a world with obstacles or doors)."""
+    extra = tuple(m for m in OBSTACLE_METRICS if any(s.get(m) for s in summaries))
+    return TABLE_METRICS[:1] + extra + TABLE_METRICS[1:]
 
 
 def rate_interval(values: Sequence[float]) -> dict[str, Any] | None:
@@ -156,7 +164,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
              + f", policies `{summary['policies']}`, {summary['episodes']} episodes"
              + (f" of {summary['episodes_planned']}" if summary["missing"] else "")
              + f", {seed_text(summary['seed'])}.", ""]
-    lines += [format_table([(summary["policies"], summary["metrics"])], TABLE_METRICS), ""]
+    columns = table_metrics([summary["metrics"]])
+    lines += [format_table([(summary["policies"], summary["metrics"])], columns), ""]
     lines += ["## Per walker", "", "| walker | policy | yielded | straight / left / right / "
               "slow | collided | reached goal |", "|---|---|---|---|---|---|"]
     for agent, row in summary["per_agent"].items():
@@ -193,7 +202,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     lines += ["", "## Definitions", "", f"- **yielded**: {YIELD_DEFINITION}"]
     lines += [f"- **{name}**: {METRIC_DEFINITIONS[name]}" for name in SUMMARY_METRICS
               if name in METRIC_DEFINITIONS]
-    lines += ["", interval_note(TABLE_METRICS) + " Per-walker rates: Wilson; per-policy "
+    lines += ["", interval_note(columns) + " Per-walker rates: Wilson; per-policy "
               "rates: bootstrap.", ""]
     return "\n".join(lines)
 
@@ -209,9 +218,10 @@ def compare_report(states) -> tuple[str, dict[str, Any]]:
     """The compare table (markdown) and ``compare.json`` from finished runs."""
     rows = [(s.spec.label or s.spec.name, s.summary["metrics"]) for s in states]
     first = states[0].summary
+    columns = table_metrics([row for _, row in rows])
     lines = [f"# Compare: {first['episodes_planned']} episodes per row, "
              f"{seed_text(first['seed'])}",
-             "", format_table(rows, TABLE_METRICS)]
+             "", format_table(rows, columns)]
     mixed = [s for s in states if len(s.summary["per_policy"]) > 1]
     if mixed:
         per = [(f"{s.spec.label} · `{name}`", row) for s in mixed
@@ -237,7 +247,7 @@ def compare_report(states) -> tuple[str, dict[str, Any]]:
         lines += [f"- **the paper's sequence**: {SEQUENCE_DEFINITION}"]
     lines += [f"- **{name}**: {METRIC_DEFINITIONS[name]}" for name in SUMMARY_METRICS
               if name in METRIC_DEFINITIONS]
-    lines += ["", interval_note(TABLE_METRICS)]
+    lines += ["", interval_note(columns)]
     data = {"rows": [{"label": s.spec.label, "scenario": s.spec.scenario,
                       "policies": s.spec.policies, "directory": str(s.directory),
                       "summary": s.summary} for s in states]}

@@ -22,6 +22,9 @@ class EpisodeRecord:
     Shapes: ``T`` steps, ``N`` agents (in ``agents`` order). Row 0 of the per-step arrays is the
     state after ``reset``; row ``t + 1`` the state after step ``t``. Finished walkers keep their
     last pose with ``active`` False. ``actions[t]`` is NaN for agents that did not act at ``t``.
+    In a world with obstacles, ``obstacles`` holds them (vertex lists, m), ``doors`` the
+    scenario's door lines and ``obstacle_contacts`` the ``(step, agent)`` contacts with them
+    that began; the three are left out of :meth:`to_dict` when empty.
     """
 
     scenario: str
@@ -44,6 +47,9 @@ class EpisodeRecord:
     decisions: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     latencies_ms: dict[str, list[float]] = field(default_factory=dict)
     error: str | None = None
+    obstacles: list[list[list[float]]] = field(default_factory=list)
+    doors: list[list[list[float]]] = field(default_factory=list)
+    obstacle_contacts: list[tuple[int, str]] = field(default_factory=list)
 
     _ARRAYS = ("positions", "headings", "velocities", "active", "actions", "starts", "goals",
                "preferred_speeds")
@@ -58,6 +64,11 @@ class EpisodeRecord:
             array = getattr(self, key)
             out[key] = _nan_to_none(array.tolist()) if array.dtype.kind == "f" else array.tolist()
         out["collisions"] = [list(c) for c in self.collisions]
+        for key in ("obstacles", "doors", "obstacle_contacts"):
+            if out[key]:
+                out[key] = [list(c) for c in out[key]]
+            else:
+                del out[key]  # a world without obstacles keeps the records it always had
         return out
 
     def to_json(self) -> str:
@@ -70,6 +81,8 @@ class EpisodeRecord:
             dtype = bool if key == "active" else float
             data[key] = np.array(_none_to_nan(data[key]), dtype=dtype)
         data["collisions"] = [(int(s), str(a), str(b)) for s, a, b in data["collisions"]]
+        data["obstacle_contacts"] = [(int(s), str(a)) for s, a in
+                                     data.get("obstacle_contacts", ())]
         return cls(**data)
 
     @classmethod
@@ -160,6 +173,8 @@ def run_episode(
         active=np.zeros(0, bool), actions=np.zeros(0), starts=starts, goals=goals,
         preferred_speeds=speeds, goal_radius=float(getattr(env, "goal_radius", 0.0)),
         goal_steps={a: None for a in agents},
+        obstacles=[np.asarray(p, float).tolist() for p in getattr(env, "obstacles", ())],
+        doors=[np.asarray(d, float).tolist() for d in getattr(env, "doors", ())],
         decisions={a: [] for a in agents}, latencies_ms={a: [] for a in agents},
     )
     last_explanation: dict[str, Any] = {}
@@ -196,6 +211,8 @@ def run_episode(
             for other in info.get("new_collisions", ()):
                 if index[a] < index[other]:
                     record.collisions.append((step, a, other))
+            if info.get("obstacle_contact"):
+                record.obstacle_contacts.append((step, a))
             if terminations.get(a) and info.get("goal_reached"):
                 record.goal_steps[a] = step + 1
         if any(truncations.values()):

@@ -25,11 +25,21 @@ DEFAULTS: dict[str, Any] = {
     "personal_space": 0.2,
     "arrival_reward": 1.0,
     "terminate_on_collision": False,
+    "kinematics": "holonomic",
+    "n_rays": 0,
+    "max_range": 5.0,
     "render_mode": None,
     "render_size": 480,
 }
 """Every keyword argument of the parallel environment with its default (units in the class
 docstring)."""
+
+
+MAX_RAYS = 360
+"""Most rays of a range scan."""
+
+MAX_RANGE = 50.0
+"""Longest range of a scan ray, m."""
 
 
 def check_config(kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -42,12 +52,20 @@ def check_config(kwargs: dict[str, Any]) -> dict[str, Any]:
     def bad(name, why):
         raise ValueError(f"keyword argument {name!r}={cfg[name]!r} {why}")
 
-    for name in ("max_cycles", "n_neighbours", "render_size"):
+    for name in ("max_cycles", "n_neighbours", "render_size", "n_rays"):
         value = cfg[name]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (
-                0 if name == "n_neighbours" else 1):
-            bad(name, "must be a positive integer" if name != "n_neighbours"
-                else "must be an integer >= 0")
+        low = 0 if name in ("n_neighbours", "n_rays") else 1
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            bad(name, "must be a positive integer" if low else "must be an integer >= 0")
+    if cfg["n_rays"] > MAX_RAYS:
+        bad("n_rays", f"must be at most {MAX_RAYS}")
+    if cfg["n_rays"] and cfg["observation"] != "extended":
+        bad("n_rays", "needs observation='extended' (the paper's 26 dims have no range scan)")
+    if not isinstance(cfg["max_range"], (int, float)) or not np.isfinite(cfg["max_range"]) \
+            or not 0 < cfg["max_range"] <= MAX_RANGE:
+        bad("max_range", f"must be a number in (0, {MAX_RANGE}] m")
+    if cfg["kinematics"] not in ("holonomic", "unicycle"):
+        bad("kinematics", "must be 'holonomic' or 'unicycle'")
     for name in ("goal_radius", "sensing_radius", "target_horizon"):
         if not isinstance(cfg[name], (int, float)) or not np.isfinite(cfg[name]) or cfg[name] <= 0:
             bad(name, "must be a finite number > 0")

@@ -17,12 +17,14 @@ from .config import DEFAULTS, check_config
 from .gait import gait_step, joint_angles
 from .infos import WalkerInfo, walker_infos
 from .lifecycle import ResetNeeded, check_seed, require_reset
-from .observations import neighbours_from_distances, neighbours_from_pairs, observation_bounds
+from .observations import extended_dims, observation_bounds, partner_dims
+from .obstacle_sensing import add_obstacle_infos
+from .obstacles import ObstacleMap
 from .perception import nobody_seen, pair_radius, perceive, trunk_velocities
 from .physics import GRID_MIN_AGENTS, CrowdPhysics
 from .rewards import RewardWeights, step_rewards
 from .scenarios import make_scenario
-from .state_vector import NO_PARTNER, partner_reference, rotate_to_frame, wrap_angle
+from .state_vector import wrap_angle
 
 __all__ = ["DEFAULTS", "RENDER_EVERY", "CrowdParallelEnv", "ResetNeeded", "agent_names"]
 
@@ -76,17 +78,21 @@ class CrowdParallelEnv(ParallelEnv):
       26, 27       goal x, y in the trunk frame (extended)      m     [-1000, 1000]
       28 + 5s ...  neighbour s: x, y (m), vx, vy (m/s),                [-1000, 1000],
                    present (1, or 0 for an empty slot)                 present in [0, 1]
+      28 + 5k + r  range of scan ray r (extended, ``n_rays``)   m     [0, ``max_range``]
       ============ ============================================ ===== ====================
 
       The target dims (23-25) are in the walker's trunk frame (``partner_frame="trunk"``) or
       relative to its start-goal line (``"reference"``). With no target they hold
       :data:`state_vector.NO_PARTNER` (a walker 5 m to the left walking the same way) and
       ``infos[agent]["has_target"]`` is False. The neighbours are the ``k`` nearest walkers
-      within the sensing radius, in the trunk frame, nearest first, zero-padded.
+      within the sensing radius, in the trunk frame, nearest first, zero-padded. Ray ``r``
+      points ``2 pi r / n_rays`` rad counter-clockwise of the heading and stops at the first
+      wall or obstacle (walkers do not block it); ``n_rays=0`` (default) adds no dims.
     - ``state()``: per possible agent ``[x, y, heading, vx, vy, yaw_rate, goal_x, goal_y]``
       (m, rad, m/s, rad/s), zeros once it has finished.
     - ``infos[agent]``: a :class:`~recursive_crowd_env.infos.WalkerInfo`, what the project's
-      hand-written policies read.
+      hand-written policies read; with obstacles it also holds their nearest points and the
+      walker's contacts with them (docs/obstacles.md).
 
     ## Rewards
     Per step: ``progress_reward`` per metre of progress towards the goal, minus
@@ -99,12 +105,15 @@ class CrowdParallelEnv(ParallelEnv):
     the world and ``agents``. All walkers truncate after ``max_cycles`` steps. A collision
     (centres closer than 0.5 m) is counted once per contact and pair, reported in
     ``infos[agent]["new_collisions"]``, and ends nothing unless ``terminate_on_collision``.
+    Contacts with obstacles count apart (``infos[agent]["obstacle_contact"]``).
 
     ## Arguments
     ``scenario`` (one of ``scenarios.SCENARIOS``) and ``scenario_kwargs`` (its parameters),
     ``max_cycles`` (steps), ``goal_radius`` (m), ``sensing_radius`` (m), ``target_horizon``
     (s), ``partner_frame``, ``observation``, ``n_neighbours``, the reward weights above,
-    ``terminate_on_collision``, ``render_mode`` and ``render_size`` (pixels); defaults in
+    ``terminate_on_collision``, ``kinematics`` (``"holonomic"``, or ``"unicycle"``: the
+    lateral action is ignored), ``n_rays``, ``max_range`` (m), ``render_mode`` and
+    ``render_size`` (pixels); defaults in
     :data:`~recursive_crowd_env.config.DEFAULTS`. Unknown names and out-of-range values raise
     ``ValueError``; so does a ``reset`` seed other than None or an integer >= 0. ``step``,
     ``state`` and ``render`` before the first ``reset`` raise :class:`ResetNeeded`.
@@ -147,8 +156,9 @@ class CrowdParallelEnv(ParallelEnv):
         self._rewards = RewardWeights.from_config(cfg)
 
         self._action_space = gymnasium.spaces.Box(C.ACTION_LOW, C.ACTION_HIGH, dtype=np.float32)
-        self._obs_low, self._obs_high = observation_bounds(cfg["observation"],
-                                                           cfg["n_neighbours"])
+        self._obs_low, self._obs_high = observation_bounds(
+            cfg["observation"], cfg["n_neighbours"], cfg["n_rays"], cfg["max_range"])
+        self._unicycle = cfg["kinematics"] == "unicycle"
         # The bounds once per walker, sliced to the live ones: same-shape numpy loops are
         # cheaper than broadcasting ones on arrays this small.
         self._obs_low_rows = np.tile(self._obs_low.astype(float), (n, 1))
@@ -185,7 +195,8 @@ class CrowdParallelEnv(ParallelEnv):
         self.layout = layout
         velocities = layout.initial_speeds[:, None] * np.stack(
             [np.cos(layout.headings), np.sin(layout.headings)], axis=1)
-        self._physics.reset(layout.starts, layout.headings, velocities, layout.half_size)
+        self._physics.reset(layout.starts, layout.headings, velocities, layout.half_size,
+                            ObstacleMap(layout.obstacles) if layout.obstacles else None)
         self._arange = np.arange(n)
         self.agents = list(self.possible_agents)
         self._has_reset = True
@@ -195,6 +206,7 @@ class CrowdParallelEnv(ParallelEnv):
         self._speeds = layout.preferred_speeds.copy()
         self._phase = np.zeros(n)
         self._collisions = np.zeros(n, dtype=int)
+        self._obstacle_contacts = np.zeros(n, dtype=int)
         self._goal_reached = np.zeros(n, dtype=bool)
         self._new_collisions: dict[int, list[int]] = {}  # walker -> those it hit this step
         self._nobody = nobody_seen(n)
@@ -232,17 +244,9 @@ class CrowdParallelEnv(ParallelEnv):
 
     def _partner_dims(self, idx: np.ndarray | None) -> np.ndarray:
         """The partner dims of the walkers ``idx`` (None: all of them)."""
-        seen = self._perception
-        if self.config["partner_frame"] == "trunk":
-            return seen.target_trunk if idx is None else seen.target_trunk.take(idx, axis=0)
-        ph = self._physics
-        if idx is None:
-            idx = self._arange
-        has = seen.has_target[idx]
-        j = np.where(has, seen.targets[idx], idx)
-        p = partner_reference(self._starts[idx], self._goals[idx], ph.positions[idx],
-                              ph.positions[j], ph.headings[j])
-        return np.where(has[:, None], p, NO_PARTNER)
+        return partner_dims(self._perception, self.config["partner_frame"], self._physics,
+                            self._starts, self._goals, self._arange if idx is None else idx,
+                            every=idx is None)
 
     def _observations(self) -> dict[str, np.ndarray]:
         if not self.agents:
@@ -254,7 +258,10 @@ class CrowdParallelEnv(ParallelEnv):
             parts = [self._trunk.take(idx, axis=0), self._joints.take(idx, axis=0),
                      self._partner_dims(idx)]
         if self.config["observation"] == "extended":
-            parts.extend(self._extended(idx))
+            cfg = self.config
+            parts.extend(extended_dims(self._physics, idx, self._goals, cfg["n_neighbours"],
+                                       self.sensing_radius, self._perception, self._sparse(),
+                                       cfg["n_rays"], cfg["max_range"]))
         # np.maximum/np.minimum rather than np.clip: the same floats, at a fraction of the cost.
         low, high = self._obs_low_rows, self._obs_high_rows
         if idx.size < low.shape[0]:
@@ -262,29 +269,34 @@ class CrowdParallelEnv(ParallelEnv):
         obs = np.minimum(np.maximum(np.concatenate(parts, axis=1), low), high)
         return dict(zip(self.agents, obs.astype(np.float32), strict=True))
 
-    def _extended(self, idx: np.ndarray) -> list[np.ndarray]:
-        ph = self._physics
-        goal = rotate_to_frame(self._goals[idx] - ph.positions[idx], ph.headings[idx])
-        k = int(self.config["n_neighbours"])
-        neigh = np.zeros((len(idx), 5 * k))
-        if k and self._sparse():
-            seen = self._perception
-            neighbours_from_pairs(ph, idx, k, seen.src, seen.dst, seen.dist, neigh)
-        elif k:
-            neighbours_from_distances(ph, idx, k, self.sensing_radius, neigh)
-        return [goal, neigh]
-
     def _infos(self) -> dict[str, WalkerInfo]:
-        return walker_infos(
+        infos = walker_infos(
             names=self.possible_agents, agents=self.agents, physics=self._physics,
             trunk=self._trunk, joints=self._joints, starts=self._starts, goals=self._goals,
             preferred_speeds=self._speeds, distance_to_goal=self._dist_goal,
             goal_reached=self._goal_reached, collisions=self._collisions,
             new_collisions=self._new_collisions, perception=self._perception,
             step=self.num_steps, time=self.num_steps * self.dt)
+        if len(self._physics.obstacles):
+            add_obstacle_infos(infos, self.agents, self._physics, self.sensing_radius,
+                               self._obstacle_contacts)
+        return infos
 
     def _parse_actions(self, actions) -> np.ndarray:
-        return commands_from_actions(actions, self.agents, self._index, self._physics.live)
+        commands = commands_from_actions(actions, self.agents, self._index, self._physics.live)
+        if self._unicycle:
+            commands[:, 1] = 0.0  # a unicycle has no lateral speed: the component is ignored
+        return commands
+
+    @property
+    def obstacles(self) -> tuple:
+        """The static obstacles of the current episode, each a list of vertices, m."""
+        return self.layout.obstacles
+
+    @property
+    def doors(self) -> tuple:
+        """The scenario's door or exit lines ``((x0, y0), (x1, y1))``, m."""
+        return self.layout.doors
 
     def step(self, actions: dict[str, Any]):
         # Everything is checked before anything moves, so a rejected step changes nothing.
@@ -306,6 +318,8 @@ class CrowdParallelEnv(ParallelEnv):
             new_collisions.setdefault(j, []).append(i)
             self._collisions[i] += 1
             self._collisions[j] += 1
+        for i, _ in ph.new_obstacle_contacts:
+            self._obstacle_contacts[i] += 1
 
         self._trunk = trunk_velocities(self._physics)
         to_goal = self._goals - ph.positions
@@ -368,14 +382,13 @@ class CrowdParallelEnv(ParallelEnv):
         if self._renderer is None:
             self._renderer = CrowdRenderer(int(self.config["render_size"]))
         ph = self._physics
-        # Every RENDER_EVERY-th position: the trail as a frame sequence shows it.
         trails = np.array(self._trails[::RENDER_EVERY] + self._trails[-1:]) if self._trails \
             else None
         frame = self._renderer.draw(
             positions=ph.positions, headings=ph.headings, alive=ph.alive, goals=self._goals,
             targets=self._targets, half_size=self.layout.half_size, radius=ph.radius,
             goal_radius=self.goal_radius, trails=trails, names=self.possible_agents,
-            time=self.num_steps * self.dt)
+            time=self.num_steps * self.dt, obstacles=self.layout.obstacles)
         if self.render_mode == "human":
             self._frame_due = pace(self._frame_due, RENDER_EVERY * self.dt)
             self._renderer.show(frame)

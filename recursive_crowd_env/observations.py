@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from .gait import JOINT_LIMITS
-from .state_vector import rotate_to_frame
+from .obstacle_sensing import range_scan
+from .state_vector import NO_PARTNER, partner_reference, rotate_to_frame
 
 VELOCITY_BOUND = np.array([3.0, 3.0, 6.0])
 """Bound of the trunk velocity dims, (m/s, m/s, rad/s): above any speed the bodies can reach."""
@@ -22,8 +23,10 @@ EXTENDED_BOUND = 1000.0
 """Bound of the extended dims (goal and neighbour offsets m, velocities m/s)."""
 
 
-def observation_bounds(observation: str, n_neighbours: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(low, high)`` float32 bounds of the ``"paper"`` or ``"extended"`` observation."""
+def observation_bounds(observation: str, n_neighbours: int, n_rays: int = 0,
+                       max_range: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(low, high)`` float32 bounds of the ``"paper"`` or ``"extended"`` observation (with a
+    range scan of ``n_rays`` rays, each in ``[0, max_range]`` m, at its end)."""
     low = np.concatenate([-VELOCITY_BOUND, JOINT_LIMITS[:, 0],
                           [-PARTNER_BOUND, -PARTNER_BOUND, -np.pi / 2]])
     high = np.concatenate([VELOCITY_BOUND, JOINT_LIMITS[:, 1],
@@ -33,7 +36,43 @@ def observation_bounds(observation: str, n_neighbours: int) -> tuple[np.ndarray,
         big = EXTENDED_BOUND
         low = np.concatenate([low, [-big, -big], np.tile([-big, -big, -big, -big, 0.0], k)])
         high = np.concatenate([high, [big, big], np.tile([big, big, big, big, 1.0], k)])
+        low = np.concatenate([low, np.zeros(int(n_rays))])
+        high = np.concatenate([high, np.full(int(n_rays), float(max_range))])
     return low.astype(np.float32), high.astype(np.float32)
+
+
+def partner_dims(perception, frame: str, physics, starts: np.ndarray, goals: np.ndarray,
+                 idx: np.ndarray, every: bool = False) -> np.ndarray:
+    """The partner dims (23-25) of the walkers ``idx`` in ``frame`` (``"trunk"`` or
+    ``"reference"``); ``every``: ``idx`` is every walker, in order."""
+    seen = perception
+    if frame == "trunk":
+        return seen.target_trunk if every else seen.target_trunk.take(idx, axis=0)
+    ph = physics
+    has = seen.has_target[idx]
+    j = np.where(has, seen.targets[idx], idx)
+    p = partner_reference(starts[idx], goals[idx], ph.positions[idx], ph.positions[j],
+                          ph.headings[j])
+    return np.where(has[:, None], p, NO_PARTNER)
+
+
+def extended_dims(physics, idx: np.ndarray, goals: np.ndarray, k: int, sensing_radius: float,
+                  perception, sparse: bool, n_rays: int = 0,
+                  max_range: float = 5.0) -> list[np.ndarray]:
+    """The extended dims of the walkers ``idx`` of the parallel environment: goal in the
+    trunk frame, the ``k`` nearest neighbours (from the sensing pairs of ``perception`` when
+    ``sparse``, else from the distance matrix) and, with ``n_rays``, the range scan."""
+    ph = physics
+    goal = rotate_to_frame(goals[idx] - ph.positions[idx], ph.headings[idx])
+    neigh = np.zeros((len(idx), 5 * k))
+    if k and sparse:
+        neighbours_from_pairs(ph, idx, k, perception.src, perception.dst, perception.dist, neigh)
+    elif k:
+        neighbours_from_distances(ph, idx, k, sensing_radius, neigh)
+    if not n_rays:
+        return [goal, neigh]
+    return [goal, neigh, range_scan(ph.space, ph.positions[idx], ph.headings[idx], n_rays,
+                                    max_range)]
 
 
 def neighbours_from_distances(physics, idx: np.ndarray, k: int, sensing_radius: float,

@@ -11,6 +11,7 @@ import pymunk
 
 from .constants import COLLISION_DISTANCE, DT, WALKER_MASS, WALKER_RADIUS
 from .kinematics import command_to_velocity
+from .obstacles import OBSTACLE_CATEGORY, ObstacleMap
 from .state_vector import heading_rotation
 
 try:  # pymunk >= 7: one C call moves the state of every body; older versions go body by body.
@@ -162,9 +163,13 @@ class CrowdPhysics:
         self.pair_method = "auto"
         self.use_batch = _batch is not None
         self._live = np.zeros(0, dtype=np.intp)
+        self.obstacles = ObstacleMap()
+        self.new_obstacle_contacts: list[tuple[int, int]] = []
 
-    def reset(self, positions, headings, velocities, half_size: float) -> None:
-        """Place walkers (positions (N,2) m, headings (N,) rad, world velocities (N,2) m/s)."""
+    def reset(self, positions, headings, velocities, half_size: float,
+              obstacles: ObstacleMap | None = None) -> None:
+        """Place walkers (positions (N,2) m, headings (N,) rad, world velocities (N,2) m/s)
+        in the square of ``half_size`` (m) with the static ``obstacles``."""
         self.space = pymunk.Space()
         self.space.collision_slop = COLLISION_SLOP
         self.space.iterations = 20
@@ -176,7 +181,10 @@ class CrowdPhysics:
             wall = pymunk.Segment(self.space.static_body, a, b, 0.05)
             wall.friction = 0.0
             wall.elasticity = 0.0
+            wall.filter = pymunk.ShapeFilter(categories=OBSTACLE_CATEGORY)
             self.space.add(wall)
+        self.obstacles = obstacles if obstacles is not None else ObstacleMap()
+        self.obstacles.add_to(self.space)
         self.half_size = half_size
         moment = pymunk.moment_for_circle(self.mass, 0.0, self.radius)
         self.bodies = []
@@ -201,6 +209,8 @@ class CrowdPhysics:
         self.headings = np.empty(n)
         self.yaw_rates = np.empty(n)
         self._native = None
+        self.obstacles.reset_contacts(n)
+        self.new_obstacle_contacts = []
         self._read(self._live)
         self._find_pairs()
 
@@ -339,11 +349,13 @@ class CrowdPhysics:
             i, j, d = self._pairs
             keep = (i != index) & (j != index)
             self._pairs = (i[keep], j[keep], d[keep])
+            self.obstacles.release(index)
 
     def step(self, commands: np.ndarray) -> list[tuple[int, int]]:
         """Apply trunk-velocity commands (N, 3) of the live walkers for one step.
 
-        Returns the pairs (i, j), i < j, whose discs came into contact during this step.
+        Returns the pairs (i, j), i < j, whose discs came into contact during this step;
+        :attr:`new_obstacle_contacts` holds the ``(walker, obstacle)`` contacts that began.
         """
         live = self._live
         if live.size == len(self.bodies):
@@ -358,6 +370,8 @@ class CrowdPhysics:
         self.space.step(self.dt)
         self._read(live)
         self._find_pairs()
+        if len(self.obstacles):
+            self.new_obstacle_contacts = self.obstacles.update_contacts(self.positions, live)
         return self._update_contacts()
 
     def _update_contacts(self) -> list[tuple[int, int]]:

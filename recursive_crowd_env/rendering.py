@@ -38,14 +38,16 @@ class CrowdRenderer:
                          (half_size - xy[..., 1]) * scale], axis=-1)
 
     def draw(self, positions, headings, alive, goals, targets, half_size, radius, goal_radius,
-             trails=None, names=None, time=None):
+             trails=None, names=None, time=None, obstacles=()):
         """One frame, (size, size, 3) uint8. ``trails`` (T, N, 2) m: past positions, drawn as
         a line in each walker's colour, faded; ``names`` label the walkers, ``time`` (s) is
-        written in a corner."""
+        written in a corner; ``obstacles`` (vertex lists, m) are filled dark grey."""
         s = self.size
         img = np.full((s, s, 3), 250, dtype=np.uint8)
         yy, xx = np.mgrid[0:s, 0:s]
         scale = (s - 1) / (2.0 * half_size)
+        for poly in obstacles:
+            self._obstacle(img, xx, yy, self._to_px(poly, half_size), scale)
         px = self._to_px(positions, half_size)
         gp = self._to_px(goals, half_size)
         if trails is not None and len(trails) > 1:
@@ -103,6 +105,30 @@ class CrowdRenderer:
         return np.asarray(image, dtype=np.uint8).copy()
 
     @staticmethod
+    def _obstacle(img, xx, yy, px, scale, c=(90, 90, 90)):
+        """Fill a convex polygon, or a wall segment as thick as the physics makes it (pixels)."""
+        from .obstacles import SEGMENT_THICKNESS
+
+        if len(px) == 2:
+            a, b = px
+            d = b - a
+            t = np.clip(((xx - a[0]) * d[0] + (yy - a[1]) * d[1]) / max(d @ d, 1e-9), 0, 1)
+            gap = np.hypot(xx - a[0] - t * d[0], yy - a[1] - t * d[1])
+            img[gap <= max(SEGMENT_THICKNESS / 2 * scale, 1.0)] = c
+            return
+        # Inside a convex polygon every edge sees the pixel on the same side, whatever the
+        # winding (pixel rows run downwards); the half-pixel slack keeps thin walls visible.
+        left = np.ones(xx.shape, dtype=bool)
+        right = np.ones(xx.shape, dtype=bool)
+        for a, b in zip(px, np.roll(px, -1, axis=0), strict=True):
+            cross = (b[0] - a[0]) * (yy - a[1]) - (b[1] - a[1]) * (xx - a[0])
+            slack = 0.5 * float(np.hypot(*(b - a)))
+            left &= cross >= -slack
+            right &= cross <= slack
+        inside = left | right
+        img[inside] = c
+
+    @staticmethod
     def _line(img, a, b, c):
         n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1]), 1)) + 1
         xs = np.clip(np.rint(np.linspace(a[0], b[0], n)).astype(int), 0, img.shape[1] - 1)
@@ -143,7 +169,7 @@ def pace(due: float | None, period: float) -> float:
 
 
 def save_paths_png(path, positions, active=None, goals=None, labels=None, predicted=None,
-                   collisions=(), title=None, every=10):
+                   collisions=(), title=None, every=10, obstacles=(), doors=()):
     """Save walkers' paths as a PNG in the style of the paper's Figures 6 and 7.
 
     Args:
@@ -152,6 +178,8 @@ def save_paths_png(path, positions, active=None, goals=None, labels=None, predic
         predicted: optional list of ``(walker index, (H, 2) path)``: a walker's prediction of
             another walker's path, drawn as filled circles in the predicted walker's colour.
         collisions: (x, y) points where contacts began, drawn as red stars.
+        obstacles: vertex lists (m), filled grey; ``doors``: lines ``((x0, y0), (x1, y1))``
+            (m), dashed.
         every: draw one circle every ``every`` steps (open circles, as the paper does).
     """
     import matplotlib
@@ -163,6 +191,14 @@ def save_paths_png(path, positions, active=None, goals=None, labels=None, predic
     t, n = positions.shape[:2]
     active = np.ones((t, n), bool) if active is None else np.asarray(active, bool)
     fig, ax = plt.subplots(figsize=(6, 6))
+    for poly in obstacles:
+        poly = np.asarray(poly, float)
+        if len(poly) == 2:
+            ax.plot(poly[:, 0], poly[:, 1], "-", color="0.35", lw=3)
+        else:
+            ax.fill(poly[:, 0], poly[:, 1], color="0.35")
+    for a, b in doors:
+        ax.plot([a[0], b[0]], [a[1], b[1]], "--", color="0.55", lw=1)
     for i in range(n):
         c = colour(i) / 255.0
         pts = positions[active[:, i], i][::every]

@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..constants import WALKER_RADIUS
+from ..obstacles import MAX_OBSTACLES, ObstacleMap, polygon_problem
 
 DEFAULT_SPEEDS = (0.8, 1.0)
 """Default range of preferred speeds, m/s: an unhurried walk. With the paper's 2.5 m sensing
@@ -23,6 +24,9 @@ class Layout:
 
     ``initial_speeds`` is the speed along the initial heading at reset (walkers enter already
     walking, as the paper's performers did); ``half_size`` the half side of the walled world.
+    ``obstacles``: static obstacles inside it, each a list of vertices (m; two for a wall
+    segment, more for a convex polygon, :mod:`~recursive_crowd_env.obstacles`); ``doors``:
+    lines ``((x0, y0), (x1, y1))`` (m) through which the benchmark counts the walkers passing.
     """
 
     starts: np.ndarray
@@ -32,6 +36,8 @@ class Layout:
     initial_speeds: np.ndarray
     half_size: float
     roles: tuple[str, ...] = ()
+    obstacles: tuple = ()
+    doors: tuple = ()
 
     @property
     def n_agents(self) -> int:
@@ -174,12 +180,41 @@ class Scenario:
         raise NotImplementedError
 
 
+def obstacles_check(value, values) -> str | None:
+    """Check of an ``obstacles`` parameter: a list of at most ``MAX_OBSTACLES`` obstacles, each
+    a list of vertices (m) that :func:`~recursive_crowd_env.obstacles.polygon_problem` accepts,
+    inside the largest world."""
+    if value is None:
+        return None
+    if isinstance(value, str | bytes | dict) or not hasattr(value, "__len__"):
+        return "must be a list of obstacles, each a list of [x, y] vertices, m"
+    if len(value) > MAX_OBSTACLES:
+        return f"must hold at most {MAX_OBSTACLES} obstacles"
+    for k, poly in enumerate(value):
+        problem = polygon_problem(poly, MAX_HALF_SIZE - WALL_MARGIN)
+        if problem:
+            return f"has obstacle {k} that {problem}"
+    return None
+
+
+def check_clear(name: str, points: np.ndarray, obstacles) -> None:
+    """``ValueError`` if a disc at one of ``points`` (starts or goals, m) would overlap an
+    obstacle."""
+    if not len(obstacles):
+        return
+    gap = ObstacleMap(obstacles).clearance(points)
+    bad = np.flatnonzero((gap < WALKER_RADIUS).any(axis=1))
+    if bad.size:
+        raise ValueError(f"{name} {bad.tolist()} lie within {WALKER_RADIUS} m of an obstacle "
+                         "(a walker's disc would overlap it)")
+
+
 def heading_towards(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
     delta = goals - starts
     return np.arctan2(delta[:, 1], delta[:, 0])
 
 
-def make_layout(starts, goals, speeds, half_size, roles=()) -> Layout:
+def make_layout(starts, goals, speeds, half_size, roles=(), obstacles=(), doors=()) -> Layout:
     """The layout, its world ``half_size`` widened where needed so that every start and goal
     lies at least :data:`WALL_MARGIN` inside the walls (for the parameters' extreme values;
     the defaults' worlds already hold theirs, so they keep their size)."""
@@ -190,4 +225,5 @@ def make_layout(starts, goals, speeds, half_size, roles=()) -> Layout:
     half_size = max(float(half_size), extent + WALL_MARGIN)
     return Layout(starts=starts, headings=heading_towards(starts, goals), goals=goals,
                   preferred_speeds=speeds, initial_speeds=speeds.copy(),
-                  half_size=half_size, roles=tuple(roles))
+                  half_size=half_size, roles=tuple(roles), obstacles=tuple(obstacles),
+                  doors=tuple(doors))

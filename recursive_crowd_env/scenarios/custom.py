@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..constants import MAX_FORWARD_SPEED, WALKER_RADIUS
-from .base import MAX_HALF_SIZE, Layout, Param, Scenario, heading_towards
+from .base import (
+    MAX_HALF_SIZE,
+    Layout,
+    Param,
+    Scenario,
+    check_clear,
+    heading_towards,
+    obstacles_check,
+)
 
 DEFAULT_MARGIN = 3.0
 """How far beyond the farthest start or goal the walls stand by default, m."""
@@ -60,11 +68,26 @@ def _speeds(value, values) -> str | None:
     return None
 
 
+def _doors(value, values) -> str | None:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1, 2, 2)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > MAX_COORDINATE):
+        return (f"must be a list of lines [[x0, y0], [x1, y1]], m, every coordinate in "
+                f"[{-MAX_COORDINATE:.6g}, {MAX_COORDINATE:.6g}]")
+    return None
+
+
 class Custom(Scenario):
     """Explicit ``starts``, ``goals`` and ``speeds``; the RNG is not used.
 
     ``headings`` (rad) default to facing the goal; ``initial_speeds`` (m/s, along the heading)
-    default to ``speeds``; ``half_size`` (m) defaults to 3 m beyond the farthest point.
+    default to ``speeds``; ``half_size`` (m) defaults to 3 m beyond the farthest point (or
+    obstacle vertex). ``obstacles``: static obstacles, each a list of ``[x, y]`` vertices (m),
+    two for a wall segment, three or more for a convex polygon; no start or goal may lie within
+    a walker's radius of one. ``doors``: lines ``[[x0, y0], [x1, y1]]`` (m) the benchmark
+    counts walkers through (its ``throughput`` metric).
     """
 
     name = "custom"
@@ -75,6 +98,10 @@ class Custom(Scenario):
         "headings": Param(None, "initial headings, rad", _optional_vector),
         "initial_speeds": Param(None, "speeds at reset, m/s", _speeds),
         "half_size": Param(None, "half side of the world, m", _half_size),
+        "obstacles": Param([], "static obstacles, each a list of [x, y] vertices, m",
+                           obstacles_check),
+        "doors": Param([], "door lines [[x0, y0], [x1, y1]] for the throughput metric, m",
+                       _doors),
     }
 
     def n_agents(self) -> int:
@@ -94,8 +121,17 @@ class Custom(Scenario):
                     else np.asarray(v["headings"], dtype=float))
         initial = speeds.copy() if v["initial_speeds"] is None else np.asarray(
             v["initial_speeds"], dtype=float)
+        obstacles = tuple(np.asarray(p, dtype=float) for p in v["obstacles"] or ())
+        check_clear("scenario 'custom': starts", starts, obstacles)
+        check_clear("scenario 'custom': goals", goals, obstacles)
         half = v["half_size"]
         if half is None:
-            half = float(np.max(np.abs(np.concatenate([starts, goals])))) + DEFAULT_MARGIN
+            half = float(np.max(np.abs(np.concatenate([starts, goals, *obstacles])))) \
+                + DEFAULT_MARGIN
+        elif obstacles and float(np.max(np.abs(np.concatenate(obstacles)))) > float(half):
+            raise ValueError(f"scenario 'custom': an obstacle reaches beyond half_size={half} m")
+        doors = tuple(tuple(map(tuple, d)) for d in
+                      np.asarray(v["doors"] or [], dtype=float).reshape(-1, 2, 2).tolist())
         return Layout(starts=starts, headings=headings, goals=goals, preferred_speeds=speeds,
-                      initial_speeds=initial, half_size=float(half))
+                      initial_speeds=initial, half_size=float(half), obstacles=obstacles,
+                      doors=doors)

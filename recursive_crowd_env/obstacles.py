@@ -1,0 +1,195 @@
+"""Static obstacles: convex polygons and wall segments inside the walled world.
+
+An obstacle is a list of vertices in metres: two vertices make a wall segment of thickness
+:data:`SEGMENT_THICKNESS`, three or more a convex polygon (any winding; it is stored
+counter-clockwise). The physics adds them to its pymunk space as static shapes; this module
+also measures the walkers against them (contacts, nearest points) with numpy, so that no
+per-walker pymunk query is needed for what every step reports.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pymunk
+
+from .constants import WALKER_RADIUS
+
+SEGMENT_THICKNESS = 0.1
+"""Thickness of a two-vertex wall, m (the world's own walls are as thick)."""
+
+OBSTACLE_CATEGORY = 0b10
+"""pymunk shape category of the obstacles (and of the world's walls): a range scan queries
+this category alone, so walkers do not block it."""
+
+CONTACT_RELEASE_MARGIN = 0.02
+"""A contact with an obstacle ends only once the walker's disc is this much (m) clear of it, so
+that a walker sliding along a wall counts one contact, not many."""
+
+MAX_VERTICES = 64
+"""Most vertices one obstacle may have."""
+
+MAX_OBSTACLES = 256
+"""Most obstacles one world may hold."""
+
+
+def polygon_problem(vertices, half_size: float | None = None) -> str | None:
+    """What is wrong with one obstacle (None: nothing), as "must be ..." text.
+
+    ``vertices``: a list of ``[x, y]`` points, m: two for a wall segment of non-zero length,
+    3 to :data:`MAX_VERTICES` for a convex polygon with non-zero area and no repeated vertex;
+    every coordinate finite and, with ``half_size``, inside ``[-half_size, half_size]``.
+    """
+    try:
+        arr = np.asarray(vertices, dtype=float)
+    except (TypeError, ValueError):
+        return "must be a list of [x, y] vertices, m"
+    if arr.ndim != 2 or arr.shape[1] != 2 or not 2 <= arr.shape[0] <= MAX_VERTICES:
+        return f"must be a list of 2 to {MAX_VERTICES} [x, y] vertices, m"
+    if not np.all(np.isfinite(arr)):
+        return "must have finite coordinates"
+    if half_size is not None and np.any(np.abs(arr) > half_size):
+        return f"must lie inside the world, every coordinate in [{-half_size:.6g}, " \
+               f"{half_size:.6g}] m"
+    edges = np.roll(arr, -1, axis=0) - arr
+    if np.any(np.hypot(edges[:, 0], edges[:, 1]) < 1e-6):
+        return "must not repeat a vertex (or have a zero-length wall)"
+    if arr.shape[0] == 2:
+        return None
+    turn = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
+    scale = float(np.max(np.abs(arr))) + 1.0
+    if not (np.all(turn > 1e-9 * scale) or np.all(turn < -1e-9 * scale)):
+        return "must be a convex polygon, its vertices in order, no three on a line " \
+               "(split a concave one into convex pieces)"
+    return None
+
+
+def counter_clockwise(vertices) -> np.ndarray:
+    """``vertices`` as a float array, reversed if they wind clockwise."""
+    arr = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    if arr.shape[0] >= 3:
+        x, y = arr[:, 0], arr[:, 1]
+        if np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)) < 0:
+            arr = arr[::-1].copy()
+    return arr
+
+
+class ObstacleMap:
+    """The obstacles of one world and the geometry the environment asks of them.
+
+    Attributes:
+        polygons: tuple of (V, 2) counter-clockwise vertex arrays, m.
+        edges: (E, 4, 2) every edge as ``[previous vertex, start, end, next vertex]`` of its
+            polygon (a wall segment has two edges, one each way), m.
+        owner: (E,) index of the polygon each edge belongs to.
+        inflation: (E,) half thickness of each edge, m (0 for polygons).
+    """
+
+    def __init__(self, polygons: Sequence = ()):
+        self.polygons = tuple(counter_clockwise(p) for p in polygons)
+        rows, owner, inflation = [], [], []
+        for k, poly in enumerate(self.polygons):
+            v = len(poly)
+            for i in range(v):
+                rows.append([poly[i - 1], poly[i], poly[(i + 1) % v], poly[(i + 2) % v]])
+                owner.append(k)
+                inflation.append(SEGMENT_THICKNESS / 2 if v == 2 else 0.0)
+        self.edges = np.array(rows, dtype=float).reshape(-1, 4, 2)
+        self.owner = np.array(owner, dtype=np.intp)
+        self.inflation = np.array(inflation, dtype=float)
+        self._convex = np.array([len(p) >= 3 for p in self.polygons], dtype=bool)
+        self._start, self._end = self.edges[:, 1], self.edges[:, 2]
+        self._vector = self._end - self._start
+        self._length_sq = np.einsum("ij,ij->i", self._vector, self._vector)
+        self.contacts = np.zeros((0, len(self.polygons)), dtype=bool)
+
+    def __len__(self) -> int:
+        return len(self.polygons)
+
+    def add_to(self, space: pymunk.Space) -> None:
+        """Add every obstacle to ``space`` as a static, frictionless shape."""
+        shape_filter = pymunk.ShapeFilter(categories=OBSTACLE_CATEGORY)
+        for poly in self.polygons:
+            if len(poly) == 2:
+                shape = pymunk.Segment(space.static_body, tuple(poly[0]), tuple(poly[1]),
+                                       SEGMENT_THICKNESS / 2)
+            else:
+                shape = pymunk.Poly(space.static_body, [tuple(p) for p in poly])
+            shape.friction = 0.0
+            shape.elasticity = 0.0
+            shape.filter = shape_filter
+            space.add(shape)
+
+    # -- distances ---------------------------------------------------------------------------
+    def edge_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For every point (N, 2) and edge: the nearest point of the edge's centre line
+        (N, E, 2) and the distance from the point to the edge's surface (N, E), m."""
+        rel = points[:, None, :] - self._start[None, :, :]
+        t = np.einsum("nek,ek->ne", rel, self._vector) / np.maximum(self._length_sq, 1e-12)
+        t = np.clip(t, 0.0, 1.0)
+        nearest = self._start[None] + t[..., None] * self._vector[None]
+        gap = np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)) - self.inflation
+        return nearest, gap
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """(N, K) distance from each point to each obstacle, m; 0 inside a polygon."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        out = np.full((points.shape[0], len(self.polygons)), np.inf)
+        if not self.edges.size:
+            return out
+        _, gap = self.edge_points(points)
+        np.minimum.at(out.T, self.owner, gap.T)
+        inside = self.inside(points)
+        return np.where(inside, 0.0, np.maximum(out, 0.0))
+
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        """(N, K) bool: the point lies strictly inside polygon k (never for wall segments)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        out = np.zeros((points.shape[0], len(self.polygons)), dtype=bool)
+        rel = points[:, None, :] - self._start[None, :, :]
+        left = self._vector[None, :, 0] * rel[..., 1] - self._vector[None, :, 1] * rel[..., 0]
+        for k in np.flatnonzero(self._convex):
+            out[:, k] = np.all(left[:, self.owner == k] > 0.0, axis=1)
+        return out
+
+    def nearest_points(self, position: np.ndarray, radius: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """The edges within ``radius`` (m) of ``position`` that face it, nearest first:
+        ``(points (M, 2), edges (M, 4, 2))``, the nearest point of each edge's centre line and
+        the edge (as in :attr:`edges`)."""
+        if not self.edges.size:
+            return np.zeros((0, 2)), np.zeros((0, 4, 2))
+        nearest, gap = self.edge_points(np.asarray(position, dtype=float).reshape(1, 2))
+        rel = position - self._start
+        # An edge faces the walker when it stands on its outer (right) side: of a wall
+        # segment's two edges, one each way, the one on the walker's side.
+        facing = self._vector[:, 0] * rel[:, 1] - self._vector[:, 1] * rel[:, 0] <= 0.0
+        keep = np.flatnonzero(facing & (gap[0] < radius))
+        keep = keep[np.argsort(gap[0, keep], kind="stable")]
+        return nearest[0, keep], self.edges[keep]
+
+    # -- contacts ----------------------------------------------------------------------------
+    def reset_contacts(self, n: int) -> None:
+        self.contacts = np.zeros((n, len(self.polygons)), dtype=bool)
+
+    def update_contacts(self, positions: np.ndarray, live: np.ndarray,
+                        radius: float = WALKER_RADIUS) -> list[tuple[int, int]]:
+        """Track the walkers ``live`` (centres ``positions[live]``) against every obstacle and
+        return the ``(walker, obstacle)`` contacts that began: a contact begins when a disc of
+        ``radius`` touches an obstacle and ends once it is
+        :data:`CONTACT_RELEASE_MARGIN` clear."""
+        if not len(self.polygons) or not live.size:
+            return []
+        gap = self.clearance(positions[live])
+        was = self.contacts[live]
+        touching = gap < radius
+        now = (was | touching) & (gap <= radius + CONTACT_RELEASE_MARGIN)
+        self.contacts[live] = now
+        walker, obstacle = np.nonzero(touching & ~was)
+        return list(zip(live[walker].tolist(), obstacle.tolist(), strict=True))
+
+    def release(self, index: int) -> None:
+        """Forget the contacts of a walker that left the world."""
+        if self.contacts.size:
+            self.contacts[index] = False
