@@ -87,6 +87,7 @@ class RecursiveReasoner:
         self.scoring = scoring
         self.candidates = max(1, int(candidates))
         self.clearance = float(clearance)
+        self.obstacles = None  # the acting walker's policies.obstacle_constraints, if any
         self.maneuver_deviation = None if maneuver_deviation is None else float(maneuver_deviation)
         self.recognitions = 0
         self._plans = _plan_cache(library, self.horizon) if synthesis == "expected" else None
@@ -151,6 +152,8 @@ class RecursiveReasoner:
         best, loglik = found.primitive, found.loglik
         plan, plan_side = self._plan(best, int(found.states[n_observed - 1]))
         gap = self._gap(walker.window, plan, partner_pos)
+        if self.obstacles is not None:  # a plan into an obstacle is no more clear
+            gap = self.obstacles.bound(walker.window, plan, gap)
         turns = side is not None and plan_side not in (side, 0)
         if (gap < self.clearance or turns) and self.candidates > 1:
             # The recognised response does not clear the partner's predicted path (or steps to
@@ -167,6 +170,8 @@ class RecursiveReasoner:
                                                                        strict=True)]
             plans = np.stack([p for p, _ in options])
             gaps = self._gap(walker.window, plans, partner_pos)
+            if self.obstacles is not None:
+                gaps = self.obstacles.bound(walker.window, plans, gaps)
             k = self._choose(gaps, np.array([s for _, s in options]), side)
             if k > 0:
                 m = ranked[k - 1]

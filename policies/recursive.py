@@ -31,6 +31,7 @@ from recursive_crowd_env.state_vector import reference_line, wrap_angle
 from .base import BasePolicy, goal_velocity
 from .history import WorldMemory
 from .levels import MAX_LEVEL
+from .obstacle_constraints import obstacle_constraint
 from .partners import CrowdPlanner, decide_all
 from .prediction import (
     ConstantVelocityPredictor,
@@ -210,6 +211,8 @@ class RecursiveLevelPolicy(BasePolicy):
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         self.memory.update(SELF, info)
         step = int(info["step"])
+        if self.reasoner is not None:
+            self.reasoner.obstacles = obstacle_constraint(info)
         if self.explanation is None:
             self.explanation = {"level": self.acting_level, "target": None}
         if self.level > 0 and step % self.decision_period == 0:

@@ -3,8 +3,8 @@
 J. van den Berg, S. J. Guy, M. Lin and D. Manocha, "Reciprocal n-body collision avoidance",
 Robotics Research (ISRR 2009), Springer Tracts in Advanced Robotics 70, 2011, pp. 3-19. The
 half-plane construction and the linear programs follow the authors' RVO2 library
-(``Agent::computeNewVelocity``, ``linearProgram1/2/3``), restricted to agent-agent constraints
-(the environment has no static obstacles).
+(``Agent::computeNewVelocity``, ``linearProgram1/2/3``); the static obstacles' half-planes are
+built in :mod:`.orca_obstacles`.
 
 A half-plane ("ORCA line") is a point ``p`` and a unit direction ``d``; the admissible
 velocities ``v`` lie on its left: ``det(d, v - p) >= 0``. All velocities are in m/s, world frame.
@@ -23,15 +23,10 @@ from recursive_crowd_env.infos import WalkerInfo
 
 from ..base import BasePolicy
 from ._command import neighbour_arrays, preferred_velocity, velocity_command
+from .halfplanes import EPSILON, Line, det
+from .orca_obstacles import obstacle_lines
 
-#: Tolerance of the linear programs (RVO_EPSILON of RVO2).
-EPSILON = 1e-5
-
-Line = tuple[float, float, float, float]  # (point x, point y, direction x, direction y)
-
-
-def _det(ax: float, ay: float, bx: float, by: float) -> float:
-    return ax * by - ay * bx
+_det = det
 
 
 def _as_lines(points: np.ndarray, directions: np.ndarray) -> list[Line]:
@@ -101,15 +96,16 @@ def _lp2(lines: list[Line], radius: float, opt: tuple[float, float], direction_o
 
 
 def _lp3(lines: list[Line], begin_line: int, radius: float,
-         result: tuple[float, float]) -> tuple[float, float]:
-    """3-D LP: the velocity in the disc that minimises the largest violation of the lines."""
+         result: tuple[float, float], n_fixed: int = 0) -> tuple[float, float]:
+    """3-D LP: the velocity in the disc that minimises the largest violation of the lines,
+    the first ``n_fixed`` of which (the obstacles') are kept whole."""
     distance = 0.0
     for i in range(begin_line, len(lines)):
         px, py, dx, dy = lines[i]
         if _det(dx, dy, px - result[0], py - result[1]) <= distance:
             continue
-        projected: list[Line] = []
-        for j in range(i):
+        projected: list[Line] = list(lines[:n_fixed])
+        for j in range(n_fixed, i):
             qx, qy, ex, ey = lines[j]
             determinant = _det(dx, dy, ex, ey)
             if abs(determinant) <= EPSILON:
@@ -133,7 +129,8 @@ def _lp3(lines: list[Line], begin_line: int, radius: float,
 
 
 def linear_program(
-    points: np.ndarray, directions: np.ndarray, max_speed: float, preferred: np.ndarray
+    points: np.ndarray, directions: np.ndarray, max_speed: float, preferred: np.ndarray,
+    fixed: list[Line] = (),
 ) -> tuple[np.ndarray, bool]:
     """Velocity closest to ``preferred`` inside all half-planes and the disc ``|v| <= max_speed``.
 
@@ -141,14 +138,15 @@ def linear_program(
     ``det(d_k, v - p_k) >= 0`` (m/s). Runs RVO2's linearProgram2; when the half-planes and the
     disc have no common point it falls back to linearProgram3, which returns the velocity in the
     disc minimising the largest signed distance (m/s) by which a half-plane is violated.
-    Returns ``(velocity (2,), feasible)``.
+    ``fixed``: further half-planes ``(px, py, dx, dy)`` (the obstacles') that linearProgram3
+    never relaxes. Returns ``(velocity (2,), feasible)``.
     """
-    lines = _as_lines(points, directions)
+    lines = list(fixed) + _as_lines(points, directions)
     opt = (float(preferred[0]), float(preferred[1]))
     failed, result = _lp2(lines, float(max_speed), opt, False, (0.0, 0.0))
     feasible = failed >= len(lines)
     if not feasible:
-        result = _lp3(lines, failed, float(max_speed), result)
+        result = _lp3(lines, failed, float(max_speed), result, len(fixed))
     return np.array(result, dtype=float), feasible
 
 
@@ -236,6 +234,9 @@ def orca_velocity(
     time_step: float = 0.01,
     max_speed: float = 1.5,
     responsibility: float = 0.5,
+    obstacle_edges=None,
+    obstacle_margin: float = 0.1,
+    time_horizon_obst: float = 2.0,
 ) -> np.ndarray:
     """New world velocity (m/s, (2,)) of one ORCA agent.
 
@@ -244,7 +245,9 @@ def orca_velocity(
     closer than ``neighbor_dist`` (m) constrain the agent. Every disc has radius ``radius`` (m);
     the ORCA cones use ``2 * radius + safety_margin`` (m). ``time_horizon`` (s), ``time_step``
     (s) and ``responsibility`` are as in :func:`orca_lines`; ``max_speed`` (m/s) bounds the
-    answer.
+    answer. ``obstacle_edges`` (the environment's ``info["obstacle_edges"]``, m) add RVO2's
+    obstacle half-planes for a disc of ``radius + obstacle_margin`` (m) over
+    ``time_horizon_obst`` (s).
     """
     position = np.asarray(position, dtype=float)
     neighbours_pos = np.asarray(neighbours_pos, dtype=float).reshape(-1, 2)
@@ -259,7 +262,11 @@ def orca_velocity(
         combined_radius=2.0 * radius + safety_margin, time_horizon=time_horizon,
         time_step=time_step, responsibility=responsibility,
     )
-    new_velocity, _ = linear_program(points, directions, max_speed, preferred_velocity)
+    fixed = []
+    if obstacle_edges is not None and len(obstacle_edges):
+        fixed = obstacle_lines(position, velocity, obstacle_edges, radius + obstacle_margin,
+                               time_horizon_obst)
+    new_velocity, _ = linear_program(points, directions, max_speed, preferred_velocity, fixed)
     return new_velocity
 
 
@@ -274,7 +281,9 @@ class OrcaPolicy(BasePolicy):
     radius, 2.5 m, anyway), ``max_neighbors``, ``time_horizon`` (s), ``max_speed`` (m/s;
     None: the walker's preferred speed), ``radius`` (m; the walker's disc, 0.25 m),
     ``safety_margin`` (m, added to the combined radius of two discs, to absorb the walker's
-    acceleration limits), ``time_step`` (s; the environment's dt).
+    acceleration limits), ``time_step`` (s; the environment's dt); with obstacles,
+    ``obstacle_margin`` (m, added to the radius against them; it covers a wall segment's half
+    thickness) and ``time_horizon_obst`` (s).
     """
 
     name = "orca"
@@ -288,6 +297,8 @@ class OrcaPolicy(BasePolicy):
         radius: float = 0.25,
         safety_margin: float = 0.05,
         time_step: float = 0.01,
+        obstacle_margin: float = 0.1,
+        time_horizon_obst: float = 2.0,
     ) -> None:
         super().__init__()
         self.neighbor_dist = neighbor_dist
@@ -297,6 +308,8 @@ class OrcaPolicy(BasePolicy):
         self.radius = radius
         self.safety_margin = safety_margin
         self.time_step = time_step
+        self.obstacle_margin = obstacle_margin
+        self.time_horizon_obst = time_horizon_obst
 
     def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         self.explanation = None
@@ -309,5 +322,7 @@ class OrcaPolicy(BasePolicy):
             radius=self.radius, safety_margin=self.safety_margin,
             neighbor_dist=self.neighbor_dist, max_neighbors=self.max_neighbors,
             time_horizon=self.time_horizon, time_step=self.time_step, max_speed=max_speed,
+            obstacle_edges=info.get("obstacle_edges"), obstacle_margin=self.obstacle_margin,
+            time_horizon_obst=self.time_horizon_obst,
         )
         return velocity_command(velocity, float(info["heading"]))

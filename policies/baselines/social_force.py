@@ -17,9 +17,12 @@ duration ``dt_step = 0.4`` s (a 0.4-0.5 m step at walking speed) is the one of t
 implementation ``socialforce`` by S. Kreiss (github.com/svenkreiss/socialforce, used in
 "Deep Social Force", 2021).
 
-Only the pedestrian-pedestrian term is used: the environment has no walls or attractions. The
-acceleration is integrated with forward Euler over the environment's time step (0.01 s) into an
-internal model velocity, which is the commanded velocity.
+Borders (the static obstacles of the environment; the world's square is not one) repel with
+HM1995's potential ``U(r) = U0 exp(-|r| / R)``, ``U0 = 10`` m^2/s^2 and ``R = 0.2`` m, where
+``r`` (m) is the walker's position minus the nearest point of the border
+(``info["obstacle_points"]``, one per nearby edge), with no field-of-view weighting. There are
+no attractions. The acceleration is integrated with forward Euler over the environment's time
+step (0.01 s) into an internal model velocity, which is the commanded velocity.
 """
 
 from __future__ import annotations
@@ -47,6 +50,24 @@ HALF_FOV = math.radians(100.0)
 OUT_OF_VIEW_WEIGHT = 0.5
 #: Maximum speed as a multiple of the preferred speed, dimensionless.
 MAX_SPEED_FACTOR = 1.3
+#: Strength of the border potential, m^2/s^2.
+U0 = 10.0
+#: Range of the border potential, m.
+BORDER_RANGE = 0.2
+
+
+def border_repulsion(position: np.ndarray, border_points: np.ndarray, u0: float = U0,
+                     border_range: float = BORDER_RANGE) -> np.ndarray:
+    """Sum of the border accelerations ``-grad U(|r|)`` (m/s^2, (2,)) from the nearest points
+    (K, 2) m of the borders around ``position`` (m)."""
+    rel = np.asarray(position, dtype=float) - np.asarray(border_points, dtype=float).reshape(-1, 2)
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    keep = dist > 1e-9
+    if not keep.any():
+        return np.zeros(2)
+    rel, dist = rel[keep], dist[keep]
+    magnitude = u0 / border_range * np.exp(-dist / border_range)
+    return (magnitude[:, None] * rel / dist[:, None]).sum(axis=0)
 
 
 def repulsion(
@@ -163,6 +184,8 @@ class SocialForcePolicy(BasePolicy):
         half_fov: float = HALF_FOV,
         out_of_view_weight: float = OUT_OF_VIEW_WEIGHT,
         max_speed_factor: float = MAX_SPEED_FACTOR,
+        u0: float = U0,
+        border_range: float = BORDER_RANGE,
     ) -> None:
         super().__init__()
         self.dt = dt
@@ -173,6 +196,8 @@ class SocialForcePolicy(BasePolicy):
         self.half_fov = half_fov
         self.out_of_view_weight = out_of_view_weight
         self.max_speed_factor = max_speed_factor
+        self.u0 = u0
+        self.border_range = border_range
         self._velocity: np.ndarray | None = None
 
     def reset(self, seed: int | None = None) -> None:
@@ -191,6 +216,10 @@ class SocialForcePolicy(BasePolicy):
             tau=self.tau, v0=self.v0, sigma=self.sigma, step_time=self.step_time,
             half_fov=self.half_fov, out_of_view_weight=self.out_of_view_weight,
         )
+        borders = info.get("obstacle_points")
+        if borders is not None and len(borders):
+            acceleration = acceleration + border_repulsion(info["position"], borders, self.u0,
+                                                           self.border_range)
         velocity = self._velocity + self.dt * acceleration
         cap = self.max_speed_factor * speed
         norm = float(np.hypot(velocity[0], velocity[1]))
