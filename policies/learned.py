@@ -96,6 +96,7 @@ class LearnedPolicy:
         self.kind = obs["kind"]
         self.dim = int(obs["dim"])
         self.n_neighbours = int(obs.get("n_neighbours", 0))
+        self.n_rays = int(obs.get("n_rays", 0))
         self.repeat = int(spec["action"].get("repeat", 1))
         self._calls = 0
         self._held: np.ndarray | None = None
@@ -109,6 +110,11 @@ class LearnedPolicy:
         observation = np.asarray(observation, dtype=np.float64).reshape(-1)
         if observation.shape == (self.dim,):
             return observation
+        if self.n_rays:
+            raise ValueError(f"policy {self.name!r} was trained with a range scan of "
+                             f"{self.n_rays} rays, which only the environment measures: run it "
+                             f"on observation='extended' with n_rays={self.n_rays}, "
+                             f"n_neighbours={self.n_neighbours}")
         if self.kind == "extended" and observation.shape[0] >= OBS_DIM:
             return extended_observation(observation[:OBS_DIM], info, self.n_neighbours)
         raise ValueError(f"policy {self.name!r} was trained on {self.dim}-dim {self.kind!r} "
@@ -208,9 +214,10 @@ def _build(arrays: dict[str, np.ndarray], spec: dict[str, Any]) -> MLP:
         raise ValueError(f"observation dim {dim} != input layer {layers[0]}")
     if obs["kind"] not in ("paper", "extended"):
         raise ValueError(f"observation kind {obs['kind']!r}")
-    if obs["kind"] == "extended" and dim != OBS_DIM + 2 + 5 * int(obs["n_neighbours"]):
+    if obs["kind"] == "extended" and dim != OBS_DIM + 2 + 5 * int(obs["n_neighbours"]) + int(
+            obs.get("n_rays", 0)):
         raise ValueError(f"extended observation of dim {dim} with {obs['n_neighbours']} "
-                         "neighbours")
+                         f"neighbours and {obs.get('n_rays', 0)} rays")
     if obs["kind"] == "paper" and dim != OBS_DIM:
         raise ValueError(f"paper observation of dim {dim}")
     mean, var = arrays["obs_mean"].astype(np.float64), arrays["obs_var"].astype(np.float64)

@@ -95,6 +95,11 @@ class CrowdVectorEnv:
         self.num_envs = int(num_envs)
         self.scenario = make_scenario(cfg["scenario"], cfg["scenario_kwargs"])
         self.n_agents = n = self.scenario.n_agents()
+        for key, plain in (("obstacles", False), ("kinematics", "holonomic"), ("n_rays", 0)):
+            value = self.scenario.has_obstacles() if key == "obstacles" else cfg[key]
+            if value != plain:  # its worlds are empty squares stepped as one array
+                raise ValueError(f"the batched environment has no {key}={value!r} (scenario "
+                                 f"{cfg['scenario']!r}): use parallel_env for it")
         if ends_with is not None and not (isinstance(ends_with, (int, np.integer))
                                           and 0 <= ends_with < n):
             raise ValueError(f"ends_with={ends_with!r} is not a walker index 0..{n - 1}")

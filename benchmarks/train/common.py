@@ -66,6 +66,9 @@ def base_parser(description: str, default_timesteps: int, default_out: str,
                    help="neighbour slots of the extended observation")
     p.add_argument("--max-cycles", type=positive_int, default=2000,
                    help="physics steps before an episode is truncated")
+    p.add_argument("--n-rays", type=int, default=0, help="rays of the range scan appended to "
+                   "the extended observation (0: none; docs/obstacles.md)")
+    p.add_argument("--max-range", type=float, default=5.0, help="range of each ray, m")
     return p
 
 
@@ -77,9 +80,11 @@ def scenarios(args) -> list[str]:
 
 def make_single_env(scenario: str, crowd: str = "estimating",
                     action_repeat: int = DEFAULT_ACTION_REPEAT,
-                    n_neighbours: int = DEFAULT_NEIGHBOURS, max_cycles: int = 2000):
-    """The single-robot environment as the learner sees it: extended observation, actions
-    rescaled to [-1, 1] (what SB3's Gaussian policy expects), episode statistics recorded."""
+                    n_neighbours: int = DEFAULT_NEIGHBOURS, max_cycles: int = 2000,
+                    n_rays: int = 0, max_range: float = 5.0):
+    """The single-robot environment as the learner sees it: extended observation (with a
+    range scan of ``n_rays``), actions rescaled to [-1, 1] (what SB3's Gaussian policy
+    expects), episode statistics recorded."""
     import gymnasium
     from stable_baselines3.common.monitor import Monitor
 
@@ -87,7 +92,8 @@ def make_single_env(scenario: str, crowd: str = "estimating",
 
     env = make_single_robot_env(crowd_policies=crowd, observation="extended",
                                 n_neighbours=n_neighbours, action_repeat=action_repeat,
-                                scenario=scenario, max_cycles=max_cycles)
+                                scenario=scenario, max_cycles=max_cycles, n_rays=n_rays,
+                                max_range=max_range)
     one = np.ones(3, dtype=np.float32)
     env = gymnasium.wrappers.RescaleAction(env, -one, one)
     return Monitor(env, info_keywords=("is_success",))
@@ -251,7 +257,7 @@ def rllib_actor(module) -> tuple[list, list, str]:
 def export_npz(path: Path, weights, biases, activation: str, *, n_neighbours: int,
                action_repeat: int, network_low, network_high, training: dict[str, Any],
                obs_mean=None, obs_var=None, obs_clip: float | None = None,
-               obs_epsilon: float = 0.0) -> Path:
+               obs_epsilon: float = 0.0, n_rays: int = 0, max_range: float = 5.0) -> Path:
     """Write the ``.npz`` that ``policies.learned.load_learned_policy`` reads."""
     from policies.learned import save_mlp_npz
     from recursive_crowd_env import constants
@@ -261,7 +267,8 @@ def export_npz(path: Path, weights, biases, activation: str, *, n_neighbours: in
         "activation": activation,
         "observation": {"kind": "extended", "dim": dim, "n_neighbours": int(n_neighbours),
                         "partner_frame": "trunk", "clip": obs_clip,
-                        "epsilon": float(obs_epsilon)},
+                        "epsilon": float(obs_epsilon), "n_rays": int(n_rays),
+                        "max_range": float(max_range)},
         "action": {"network_low": np.asarray(network_low, float).tolist(),
                    "network_high": np.asarray(network_high, float).tolist(),
                    "low": constants.ACTION_LOW.astype(float).tolist(),
@@ -273,6 +280,7 @@ def export_npz(path: Path, weights, biases, activation: str, *, n_neighbours: in
 
 
 def export_sb3(model, vec_normalize, path: Path, *, n_neighbours: int, action_repeat: int,
+               n_rays: int = 0, max_range: float = 5.0,
                training: dict[str, Any]) -> Path:
     """Export an SB3 PPO model trained on [-1, 1] actions behind ``VecNormalize`` (or None)."""
     weights, biases, activation = sb3_actor(model.policy)
@@ -284,7 +292,8 @@ def export_sb3(model, vec_normalize, path: Path, *, n_neighbours: int, action_re
                 "obs_epsilon": float(vec_normalize.epsilon)}
     return export_npz(path, weights, biases, activation, n_neighbours=n_neighbours,
                       action_repeat=action_repeat, network_low=space.low,
-                      network_high=space.high, training=training, **norm)
+                      network_high=space.high, training=training, n_rays=n_rays,
+                      max_range=max_range, **norm)
 
 
 def save_sb3_run(model, venv, args, curve, training: dict[str, Any], title: str,
@@ -296,7 +305,8 @@ def save_sb3_run(model, venv, args, curve, training: dict[str, Any], title: str,
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     npz = export_sb3(model, venv, out / "policy.npz", n_neighbours=args.n_neighbours,
-                     action_repeat=args.action_repeat, training=training)
+                     action_repeat=args.action_repeat, training=training,
+                     n_rays=getattr(args, "n_rays", 0), max_range=getattr(args, "max_range", 5.0))
     files = curve.write(out, title)
     check = drive_episode(npz, scenario=check_scenario, max_cycles=training["max_cycles"])
     summary = {**training, "curve": curve.rows, "check_episode": check}
@@ -385,8 +395,9 @@ def write_json(path: Path, data: Any) -> None:
 
 def drive_episode(npz: Path, scenario: str = "head_on", crowd: str = "straight",
                   seed: int = 0, max_cycles: int | None = None) -> dict[str, Any]:
-    """One benchmark-style episode (paper observation) with the exported policy as walker_0:
-    the check every script ends with, so a bad export fails the run, not the benchmark."""
+    """One benchmark-style episode (paper observation; the extended one for a policy with a
+    range scan) with the exported policy as walker_0: the check every script ends with, so a
+    bad export fails the run, not the benchmark."""
     from policies.learned import load_learned_policy
     from policies.registry import make_policy
     from policies.rollout import run_episode
@@ -395,9 +406,14 @@ def drive_episode(npz: Path, scenario: str = "head_on", crowd: str = "straight",
     kwargs: dict[str, Any] = {"scenario": scenario}
     if max_cycles is not None:
         kwargs["max_cycles"] = max_cycles
+    learned = load_learned_policy(npz)
+    if learned.n_rays:
+        obs = learned.spec["observation"]
+        kwargs.update(observation="extended", n_neighbours=learned.n_neighbours,
+                      n_rays=learned.n_rays, max_range=float(obs.get("max_range", 5.0)))
     env = parallel_env(**kwargs)
     agents = env.possible_agents
-    policies = {agents[0]: load_learned_policy(npz),
+    policies = {agents[0]: learned,
                 **{a: make_policy(crowd) for a in agents[1:]}}
     record = run_episode(env, policies, seed=seed)
     env.close()

@@ -40,7 +40,8 @@ def train(args) -> dict:
     def maker(scenario):
         return lambda: common.make_single_env(
             scenario, crowd=args.crowd, action_repeat=args.action_repeat,
-            n_neighbours=args.n_neighbours, max_cycles=max_cycles)
+            n_neighbours=args.n_neighbours, max_cycles=max_cycles, n_rays=args.n_rays,
+            max_range=args.max_range)
 
     venv = VecNormalize(DummyVecEnv([maker(s) for s in names]), norm_obs=True,
                         norm_reward=True, clip_obs=10.0, gamma=0.99)

@@ -176,6 +176,10 @@ class Scenario:
     def n_agents(self) -> int:
         raise NotImplementedError
 
+    def has_obstacles(self) -> bool:
+        """Whether the layouts hold static obstacles."""
+        return False
+
     def layout(self, rng: np.random.Generator) -> Layout:
         raise NotImplementedError
 

@@ -46,6 +46,9 @@ class Bottleneck(Scenario):
     def n_agents(self) -> int:
         return int(self.values["n_agents"])
 
+    def has_obstacles(self) -> bool:
+        return True
+
     def layout(self, rng):
         v = self.values
         rw, rl = float(v["room_width"]), float(v["room_length"])

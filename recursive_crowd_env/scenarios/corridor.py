@@ -45,6 +45,9 @@ class Corridor(Scenario):
     def n_agents(self) -> int:
         return int(self.values["n_agents"])
 
+    def has_obstacles(self) -> bool:
+        return True
+
     def layout(self, rng):
         v = self.values
         width, length, n = float(v["width"]), float(v["length"]), self.n_agents()

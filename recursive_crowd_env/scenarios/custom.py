@@ -107,6 +107,9 @@ class Custom(Scenario):
     def n_agents(self) -> int:
         return len(self.values["starts"])
 
+    def has_obstacles(self) -> bool:
+        return bool(len(self.values["obstacles"] or ()))
+
     def layout(self, rng):
         v = self.values
         starts = np.asarray(v["starts"], dtype=float)

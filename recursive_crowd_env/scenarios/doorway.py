@@ -50,6 +50,9 @@ class Doorway(Scenario):
     def n_agents(self) -> int:
         return int(self.values["n_agents"])
 
+    def has_obstacles(self) -> bool:
+        return True
+
     def layout(self, rng):
         v = self.values
         door, distance, n = float(v["door_width"]), float(v["distance"]), self.n_agents()
