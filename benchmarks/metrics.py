@@ -174,11 +174,12 @@ def door_throughput(positions: np.ndarray, active: np.ndarray, doors, dt: float)
 
         m = b - a
         # The move and the door cross when each one's ends lie on opposite sides of the other.
-        s1 = np.sign(d[0] * (a[..., 1] - p[1]) - d[1] * (a[..., 0] - p[0]))
-        s2 = np.sign(d[0] * (b[..., 1] - p[1]) - d[1] * (b[..., 0] - p[0]))
+        # (a walker exactly on the line counts on its left side, so it crosses once)
+        s1 = d[0] * (a[..., 1] - p[1]) - d[1] * (a[..., 0] - p[0]) >= 0
+        s2 = d[0] * (b[..., 1] - p[1]) - d[1] * (b[..., 0] - p[0]) >= 0
         s3 = np.sign(m[..., 0] * (p[1] - a[..., 1]) - m[..., 1] * (p[0] - a[..., 0]))
         s4 = np.sign(m[..., 0] * (q[1] - a[..., 1]) - m[..., 1] * (q[0] - a[..., 0]))
-        crossed |= (s1 * s2 < 0) & (s3 * s4 <= 0)
+        crossed |= (s1 != s2) & (s3 * s4 <= 0)
     crossed &= moved
     first = np.where(crossed.any(axis=0), crossed.argmax(axis=0), -1)
     times = np.sort((first[first >= 0] + 1) * dt)

@@ -23,6 +23,10 @@ OBSTACLE_CATEGORY = 0b10
 """pymunk shape category of the obstacles (and of the world's walls): a range scan queries
 this category alone, so walkers do not block it."""
 
+WALKER_FILTER = pymunk.ShapeFilter(categories=0b1)
+"""pymunk shape filter of the walkers' discs: outside :data:`OBSTACLE_CATEGORY`, colliding
+with everything."""
+
 CONTACT_RELEASE_MARGIN = 0.02
 """A contact with an obstacle ends only once the walker's disc is this much (m) clear of it, so
 that a walker sliding along a wall counts one contact, not many."""

@@ -11,7 +11,7 @@ import pymunk
 
 from .constants import COLLISION_DISTANCE, DT, WALKER_MASS, WALKER_RADIUS
 from .kinematics import command_to_velocity
-from .obstacles import OBSTACLE_CATEGORY, ObstacleMap
+from .obstacles import OBSTACLE_CATEGORY, WALKER_FILTER, ObstacleMap
 from .state_vector import heading_rotation
 
 try:  # pymunk >= 7: one C call moves the state of every body; older versions go body by body.
@@ -198,6 +198,7 @@ class CrowdPhysics:
             # Frictionless discs slide past each other instead of spinning on contact.
             shape.friction = 0.0
             shape.elasticity = 0.0
+            shape.filter = WALKER_FILTER
             self.space.add(body, shape)
             self.bodies.append(body)
         n = len(self.bodies)
