@@ -122,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Play N seeded episodes of one scenario with one "
                          "assignment of policies and summarise them.")
     run.add_argument("--scenario", metavar="NAME", help="scenario name (head_on, crossing, "
-                     "paper_case1, six_agents, circle, random, custom)")
+                     "paper_case1, six_agents, circle, random, custom, corridor, doorway, "
+                     "bottleneck, intersection)")
     scenario_args(run)
     run.add_argument("--policies", metavar="SPEC", help=spec_help)
     common(run, f"episodes (default {DEFAULT_EPISODES})")

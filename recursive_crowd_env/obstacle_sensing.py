@@ -41,16 +41,23 @@ def range_scan(space: pymunk.Space, positions: np.ndarray, headings: np.ndarray,
 def add_obstacle_infos(infos: dict, agents: list[str], physics, sensing_radius: float,
                        contacts: np.ndarray) -> None:
     """Add to the ``infos`` of the live ``agents`` (in index order) what they sense of the
-    obstacles and their contacts with them (the keys listed in
-    :class:`~recursive_crowd_env.infos.WalkerInfo` under "with obstacles")."""
+    obstacles and their contacts with them (the keys listed in docs/obstacles.md)."""
     ph = physics
+    obstacles = ph.obstacles
+    live = ph.live
+    geometry = obstacles.last  # measured by this step's contact update
+    if geometry is None or geometry[0].shape[0] != live.size:
+        geometry = obstacles.geometry(ph.positions[live])
+    sensed, edges, bounds = obstacles.sensed(geometry, sensing_radius)
     began = {walker for walker, _ in ph.new_obstacle_contacts}
-    touching = ph.obstacles.contacts
-    for agent, k in zip(agents, ph.live.tolist(), strict=True):
-        points, edges = ph.obstacles.nearest_points(ph.positions[k], sensing_radius)
+    touching = obstacles.contacts.any(axis=1).tolist()
+    counts = contacts.tolist()
+    bounds = bounds.tolist()
+    for row, (agent, k) in enumerate(zip(agents, live.tolist(), strict=True)):
+        a, b = bounds[row], bounds[row + 1]
         info = infos[agent]
-        info["obstacle_points"] = points
-        info["obstacle_edges"] = edges
+        info["obstacle_points"] = sensed[a:b]
+        info["obstacle_edges"] = edges[a:b]
         info["obstacle_contact"] = k in began
-        info["obstacle_contacts"] = int(contacts[k])
-        info["touching_obstacle"] = bool(touching[k].any())
+        info["obstacle_contacts"] = counts[k]
+        info["touching_obstacle"] = touching[k]

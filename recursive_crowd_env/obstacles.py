@@ -103,10 +103,18 @@ class ObstacleMap:
         self.owner = np.array(owner, dtype=np.intp)
         self.inflation = np.array(inflation, dtype=float)
         self._convex = np.array([len(p) >= 3 for p in self.polygons], dtype=bool)
+        # Each polygon's edges are contiguous: reduceat over these starts folds them.
+        self._first = np.array([0, *np.cumsum([len(p) for p in self.polygons])[:-1]],
+                               dtype=np.intp) if self.polygons else np.zeros(0, np.intp)
         self._start, self._end = self.edges[:, 1], self.edges[:, 2]
         self._vector = self._end - self._start
-        self._length_sq = np.einsum("ij,ij->i", self._vector, self._vector)
+        self._start_c = self._start[:, 0] + 1j * self._start[:, 1]
+        self._vector_c = self._vector[:, 0] + 1j * self._vector[:, 1]
+        self._vector_conj = np.conj(self._vector_c)
+        self._inv_length_sq = 1.0 / np.maximum(
+            np.einsum("ij,ij->i", self._vector, self._vector), 1e-12)
         self.contacts = np.zeros((0, len(self.polygons)), dtype=bool)
+        self.last = None
 
     def __len__(self) -> int:
         return len(self.polygons)
@@ -126,66 +134,82 @@ class ObstacleMap:
             space.add(shape)
 
     # -- distances ---------------------------------------------------------------------------
-    def edge_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """For every point (N, 2) and edge: the nearest point of the edge's centre line
-        (N, E, 2) and the distance from the point to the edge's surface (N, E), m."""
-        rel = points[:, None, :] - self._start[None, :, :]
-        t = np.einsum("nek,ek->ne", rel, self._vector) / np.maximum(self._length_sq, 1e-12)
-        t = np.clip(t, 0.0, 1.0)
-        nearest = self._start[None] + t[..., None] * self._vector[None]
-        gap = np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)) - self.inflation
-        return nearest, gap
+    def geometry(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For every point (N, 2) and edge: ``(t, gap, side)`` (N, E), where along the edge
+        (0 to 1) its centre line comes nearest, the distance from the point to the edge's
+        surface (m), and which side of the edge the point is on (> 0: its left, inside a
+        counter-clockwise polygon)."""
+        # Complex numbers: a handful of numpy calls on (N, E) arrays this small cost less
+        # than the dozens the same arithmetic takes on x and y apart.
+        rel = (points[:, 0] + 1j * points[:, 1])[:, None] - self._start_c
+        along = rel * self._vector_conj  # real: projection on the edge, imag: its side
+        t = np.minimum(np.maximum(along.real * self._inv_length_sq, 0.0), 1.0)
+        return t, np.abs(rel - t * self._vector_c) - self.inflation, along.imag
+
+    def measure(self, points: np.ndarray) -> tuple[tuple, np.ndarray]:
+        """The :meth:`geometry` of ``points`` (N, 2) and their :meth:`clearance` (N, K)."""
+        t, gap, side = self.geometry(points)
+        inside = np.logical_and.reduceat(side > 0.0, self._first, axis=1) & self._convex
+        clear = np.maximum(np.minimum.reduceat(gap, self._first, axis=1), 0.0)
+        return (t, gap, side), np.where(inside, 0.0, clear)
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """(N, K) distance from each point to each obstacle, m; 0 inside a polygon."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        out = np.full((points.shape[0], len(self.polygons)), np.inf)
         if not self.edges.size:
-            return out
-        _, gap = self.edge_points(points)
-        np.minimum.at(out.T, self.owner, gap.T)
-        inside = self.inside(points)
-        return np.where(inside, 0.0, np.maximum(out, 0.0))
+            return np.full((points.shape[0], 0), np.inf)
+        return self.measure(points)[1]
 
     def inside(self, points: np.ndarray) -> np.ndarray:
         """(N, K) bool: the point lies strictly inside polygon k (never for wall segments)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        out = np.zeros((points.shape[0], len(self.polygons)), dtype=bool)
-        rel = points[:, None, :] - self._start[None, :, :]
-        left = self._vector[None, :, 0] * rel[..., 1] - self._vector[None, :, 1] * rel[..., 0]
-        for k in np.flatnonzero(self._convex):
-            out[:, k] = np.all(left[:, self.owner == k] > 0.0, axis=1)
-        return out
+        if not self.edges.size:
+            return np.zeros((points.shape[0], 0), dtype=bool)
+        side = self.geometry(points)[2]
+        return np.logical_and.reduceat(side > 0.0, self._first, axis=1) & self._convex
+
+    def sensed(self, geometry: tuple, radius: float):
+        """Per point of a :meth:`geometry`, the edges within ``radius`` (m) that face it,
+        nearest first: ``(points (M, 2), edges (M, 4, 2), bounds (N + 1,))``, the nearest
+        point of each edge's centre line and the edge (as in :attr:`edges`), the rows of point
+        ``i`` being ``bounds[i]:bounds[i + 1]``."""
+        t, gap, side = geometry
+        # An edge faces the walker when it stands on its outer (right) side: of a wall
+        # segment's two edges, one each way, the one on the walker's side.
+        row, col = np.nonzero((side <= 0.0) & (gap < radius))
+        if row.size > 1:
+            order = np.lexsort((gap[row, col], row))
+            row, col = row[order], col[order]
+        bounds = np.searchsorted(row, np.arange(t.shape[0] + 1))
+        nearest = self._start[col] + t[row, col][:, None] * self._vector[col]
+        return nearest, self.edges[col], bounds
 
     def nearest_points(self, position: np.ndarray, radius: float
                        ) -> tuple[np.ndarray, np.ndarray]:
         """The edges within ``radius`` (m) of ``position`` that face it, nearest first:
-        ``(points (M, 2), edges (M, 4, 2))``, the nearest point of each edge's centre line and
-        the edge (as in :attr:`edges`)."""
+        ``(points (M, 2), edges (M, 4, 2))``, as :meth:`sensed` gives them."""
         if not self.edges.size:
             return np.zeros((0, 2)), np.zeros((0, 4, 2))
-        nearest, gap = self.edge_points(np.asarray(position, dtype=float).reshape(1, 2))
-        rel = position - self._start
-        # An edge faces the walker when it stands on its outer (right) side: of a wall
-        # segment's two edges, one each way, the one on the walker's side.
-        facing = self._vector[:, 0] * rel[:, 1] - self._vector[:, 1] * rel[:, 0] <= 0.0
-        keep = np.flatnonzero(facing & (gap[0] < radius))
-        keep = keep[np.argsort(gap[0, keep], kind="stable")]
-        return nearest[0, keep], self.edges[keep]
+        point = np.asarray(position, dtype=float).reshape(1, 2)
+        points, edges, _ = self.sensed(self.geometry(point), radius)
+        return points, edges
 
     # -- contacts ----------------------------------------------------------------------------
     def reset_contacts(self, n: int) -> None:
         self.contacts = np.zeros((n, len(self.polygons)), dtype=bool)
+        self.last = None
 
     def update_contacts(self, positions: np.ndarray, live: np.ndarray,
                         radius: float = WALKER_RADIUS) -> list[tuple[int, int]]:
         """Track the walkers ``live`` (centres ``positions[live]``) against every obstacle and
         return the ``(walker, obstacle)`` contacts that began: a contact begins when a disc of
         ``radius`` touches an obstacle and ends once it is
-        :data:`CONTACT_RELEASE_MARGIN` clear."""
+        :data:`CONTACT_RELEASE_MARGIN` clear. :attr:`last` keeps the :meth:`geometry` of the
+        live walkers for the infos of the step."""
         if not len(self.polygons) or not live.size:
+            self.last = None
             return []
-        gap = self.clearance(positions[live])
+        self.last, gap = self.measure(positions[live])
         was = self.contacts[live]
         touching = gap < radius
         now = (was | touching) & (gap <= radius + CONTACT_RELEASE_MARGIN)

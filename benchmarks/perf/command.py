@@ -3,8 +3,8 @@
 Every figure is a median; ``--quick`` runs a reduced version of each section, for CI smoke
 tests. The sections: ``kernel``, ``startup``, ``decision``, ``episodes``, ``env`` (steps/s
 against MPE ``simple_spread`` and the growth of the step cost with the number of walkers),
-``vector`` (walker-steps/s of the batched environment against SuperSuit and MPE2), ``library``
-and ``scaling``.
+``vector`` (walker-steps/s of the batched environment against SuperSuit and MPE2), ``library``,
+``scaling`` and ``obstacles`` (the step cost of a crowd with 10 obstacles against without).
 
 Usage::
 
@@ -28,7 +28,8 @@ from .. import provenance
 from ..provenance import load_average
 from .report import format_report, plot, targets
 
-SECTIONS = ("kernel", "startup", "decision", "episodes", "env", "vector", "library", "scaling")
+SECTIONS = ("kernel", "startup", "decision", "episodes", "env", "vector", "library", "scaling",
+            "obstacles")
 MACHINE_PACKAGES = ("numpy", "numba", "hmmlearn", "pymunk", "pettingzoo", "mpe2")
 
 
@@ -46,6 +47,7 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
     from .episodes import bench_episodes
     from .kernel import bench_kernel
     from .library import bench_library
+    from .obstacles import bench_obstacles
     from .scaling import bench_scaling
     from .startup import bench_startup
     from .vector import bench_vector
@@ -53,7 +55,7 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
     return {"kernel": bench_kernel, "startup": bench_startup, "decision": bench_decision,
             "episodes": bench_episodes, "env": bench_env, "vector": bench_vector,
             "library": bench_library,
-            "scaling": bench_scaling}
+            "scaling": bench_scaling, "obstacles": bench_obstacles}
 
 
 def run(quick: bool = False, only: Sequence[str] | None = None, out: Path | None = None,

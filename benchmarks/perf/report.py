@@ -107,6 +107,13 @@ def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
                            f"{d.get('same_decision')}"))
         out.append(_target("decision_p95", d["p95_ms"], "ms", None, None, None,
                            d["p95_ms"] <= 15))
+    o = res.get("obstacles")
+    if o:
+        sp = o["steps_per_s"]
+        out.append(_target("obstacles_step_cost", 1e3 / sp["with"], "ms/step",
+                           "same crowd without obstacles", 1e3 / sp["without"], o["cost_ratio"],
+                           o["cost_ratio"] <= 1.3,
+                           f"{o['n_walkers']} walkers, {o['n_obstacles']} obstacles"))
     e = res.get("episodes")
     if e:
         for key, name, need in (("six_agents", "episode_six_agents", 10),
