@@ -90,3 +90,26 @@ def test_records_without_obstacles_keep_their_keys_and_with_them_round_trip():
     again = EpisodeRecord.from_json(record.to_json())
     assert again.obstacles == record.obstacles and len(again.obstacles) == 2
     assert again.doors == record.doors
+
+
+def test_a_policy_trained_with_the_range_scan_loads_and_acts_on_the_scan(tmp_path):
+    from benchmarks.train.common import export_npz
+    from policies.learned import load_learned_policy
+
+    k, rays = 1, 8
+    env = parallel_env(scenario="corridor", observation="extended", n_neighbours=k,
+                       n_rays=rays)
+    dim = env.observation_space("walker_0").shape[0]
+    assert dim == 26 + 2 + 5 * k + rays
+    rng = np.random.default_rng(0)
+    weights = [rng.normal(size=(16, dim)), rng.normal(size=(3, 16))]
+    biases = [np.zeros(16), np.zeros(3)]
+    path = export_npz(tmp_path / "policy.npz", weights, biases, "tanh", n_neighbours=k,
+                      action_repeat=1, network_low=-np.ones(3), network_high=np.ones(3),
+                      training={}, n_rays=rays, max_range=5.0)
+    policy = load_learned_policy(path)
+    observations, infos = env.reset(seed=0)
+    action = policy.act(observations["walker_0"], infos["walker_0"])
+    assert action.shape == (3,) and np.all(np.isfinite(action))
+    with pytest.raises(ValueError, match="n_rays=8"):
+        policy.act(observations["walker_0"][:26], infos["walker_0"])

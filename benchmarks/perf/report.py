@@ -20,6 +20,7 @@ TARGETS = {
     "vector_vs_supersuit": ">= 10x SuperSuit's vectorised parallel env, 64 worlds x 6 walkers",
     "vector_vs_mpe": ">= 5x MPE2 simple_spread at equal walker count",
     "library_build": "<= 60 s",
+    "obstacles_step_cost": "<= 1.3x the same crowd without obstacles (20 walkers, 10 boxes)",
 }
 
 
