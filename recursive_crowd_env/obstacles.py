@@ -149,9 +149,11 @@ class ObstacleMap:
     def measure(self, points: np.ndarray) -> tuple[tuple, np.ndarray]:
         """The :meth:`geometry` of ``points`` (N, 2) and their :meth:`clearance` (N, K)."""
         t, gap, side = self.geometry(points)
-        inside = np.logical_and.reduceat(side > 0.0, self._first, axis=1) & self._convex
-        clear = np.maximum(np.minimum.reduceat(gap, self._first, axis=1), 0.0)
-        return (t, gap, side), np.where(inside, 0.0, clear)
+        n = points.shape[0]
+        # One reduction over both: a polygon's least gap, and its least side (> 0: inside).
+        least = np.minimum.reduceat(np.concatenate([gap, side]), self._first, axis=1)
+        clear = np.where((least[n:] > 0.0) & self._convex, 0.0, least[:n])
+        return (t, gap, side), np.maximum(clear, 0.0)
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """(N, K) distance from each point to each obstacle, m; 0 inside a polygon."""
@@ -209,12 +211,19 @@ class ObstacleMap:
         if not len(self.polygons) or not live.size:
             self.last = None
             return []
-        self.last, gap = self.measure(positions[live])
-        was = self.contacts[live]
+        every = live.size == self.contacts.shape[0]
+        self.last, gap = self.measure(positions if every else positions[live])
+        was = self.contacts if every else self.contacts[live]
         touching = gap < radius
+        began = touching & ~was
         now = (was | touching) & (gap <= radius + CONTACT_RELEASE_MARGIN)
-        self.contacts[live] = now
-        walker, obstacle = np.nonzero(touching & ~was)
+        if every:
+            self.contacts = now
+        else:
+            self.contacts[live] = now
+        if not began.any():  # the usual step: no contact begins
+            return []
+        walker, obstacle = np.nonzero(began)
         return list(zip(live[walker].tolist(), obstacle.tolist(), strict=True))
 
     def release(self, index: int) -> None:
