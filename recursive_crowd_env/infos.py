@@ -71,18 +71,18 @@ class WalkerInfo(WalkerKinematics):
     neighbours: dict[str, NeighbourInfo]
     """Every other walker within the sensing radius, by name, in index order."""
     # With obstacles only (docs/obstacles.md): worlds without keep the infos they had.
-    obstacle_contact: NotRequired[bool]
-    """A contact with an obstacle began on this step."""
-    obstacle_contacts: NotRequired[int]
-    """Contacts with obstacles begun so far this episode."""
-    touching_obstacle: NotRequired[bool]
-    """In contact with an obstacle now."""
     obstacle_points: NotRequired[np.ndarray]
     """(M, 2) nearest point of each obstacle edge within the sensing radius facing the walker,
     nearest first, m."""
     obstacle_edges: NotRequired[np.ndarray]
     """(M, 4, 2) those edges as ``[previous vertex, start, end, next vertex]`` of their
     counter-clockwise polygon, m."""
+    obstacle_contact: NotRequired[bool]
+    """A contact with an obstacle began on this step."""
+    obstacle_contacts: NotRequired[int]
+    """Contacts with obstacles begun so far this episode."""
+    touching_obstacle: NotRequired[bool]
+    """In contact with an obstacle now."""
 
 
 _ZIP_MIN_ROWS = 8

@@ -147,18 +147,25 @@ def test_truncation_at_max_cycles():
 
 
 def test_infos_have_exactly_the_typed_keys():
-    from typing import get_type_hints
+    from typing import NotRequired, get_origin, get_type_hints
 
     from recursive_crowd_env import NeighbourInfo, WalkerInfo
 
-    env = recursive_crowd_env.parallel_env(scenario="head_on")
-    _, infos = env.reset(seed=0)
-    while not any(info["neighbours"] for info in infos.values()):
-        _, _, _, _, infos = env.step({a: np.array([1.0, 0, 0], np.float32) for a in env.agents})
-    for info in infos.values():
-        assert list(info) == list(get_type_hints(WalkerInfo))
-        for neighbour in info["neighbours"].values():
-            assert list(neighbour) == list(get_type_hints(NeighbourInfo))
+    hints = get_type_hints(WalkerInfo, include_extras=True)
+    every = list(hints)
+    required = [k for k, v in hints.items() if get_origin(v) is not NotRequired]
+    # A world without obstacles has the required keys; one with them all of them.
+    for scenario, keys in (("head_on", required), ("doorway", every)):
+        env = recursive_crowd_env.parallel_env(scenario=scenario)
+        _, infos = env.reset(seed=0)
+        while not any(info["neighbours"] for info in infos.values()):
+            _, _, _, _, infos = env.step({a: np.array([1.0, 0, 0], np.float32)
+                                          for a in env.agents})
+        for info in infos.values():
+            assert list(info) == keys
+            for neighbour in info["neighbours"].values():
+                assert list(neighbour) == list(get_type_hints(NeighbourInfo))
+    assert len(every) > len(required)
 
 
 def test_learned_policies_use_the_environments_extended_observation():
