@@ -32,6 +32,7 @@ from .clock import WalkerClock
 from .crossing_rules import CrossingRules
 from .history import SELF, WorldMemory
 from .levels import MAX_LEVEL
+from .obstacle_constraints import obstacle_constraint
 from .partners import CrowdPlanner, decide_all
 from .prediction import (
     ConstantVelocityPredictor,
@@ -216,6 +217,8 @@ class RecursiveLevelPolicy(CrossingRules, BasePolicy):
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         self.memory.update(SELF, info)
         step = int(info["step"])
+        if self.reasoner is not None:
+            self.reasoner.obstacles = obstacle_constraint(info)
         if self.explanation is None:
             self.explanation = {"level": self.acting_level, "target": None}
         if self.level > 0 and self.clock.decides(step):

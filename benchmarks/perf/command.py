@@ -4,7 +4,8 @@ Every figure is a median; ``--quick`` runs a reduced version of each section, fo
 tests. The sections: ``kernel``, ``startup``, ``decision``, ``episodes``, ``env`` (steps/s
 against MPE ``simple_spread`` and the growth of the step cost with the number of walkers),
 ``vector`` (walker-steps/s of the batched environment against SuperSuit and MPE2), ``library``,
-``scaling`` and ``partners`` (decision time against the number of partners weighed).
+``scaling``, ``partners`` (decision time against the number of partners weighed) and
+``obstacles`` (the step cost of a crowd with 10 obstacles against without).
 
 Usage::
 
@@ -29,7 +30,7 @@ from ..provenance import load_average
 from .report import format_report, plot, targets
 
 SECTIONS = ("kernel", "startup", "decision", "episodes", "env", "vector", "library", "scaling",
-            "partners")
+            "partners", "obstacles")
 MACHINE_PACKAGES = ("numpy", "numba", "hmmlearn", "pymunk", "pettingzoo", "mpe2")
 
 
@@ -47,6 +48,7 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
     from .episodes import bench_episodes
     from .kernel import bench_kernel
     from .library import bench_library
+    from .obstacles import bench_obstacles
     from .partners import bench_partners
     from .scaling import bench_scaling
     from .startup import bench_startup
@@ -54,7 +56,8 @@ def _sections() -> dict[str, Callable[[bool], dict[str, Any]]]:
 
     return {"kernel": bench_kernel, "startup": bench_startup, "decision": bench_decision,
             "episodes": bench_episodes, "env": bench_env, "vector": bench_vector,
-            "library": bench_library, "scaling": bench_scaling, "partners": bench_partners}
+            "library": bench_library, "scaling": bench_scaling, "partners": bench_partners,
+            "obstacles": bench_obstacles}
 
 
 def run(quick: bool = False, only: Sequence[str] | None = None, out: Path | None = None,
