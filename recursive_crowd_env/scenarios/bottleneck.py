@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import DEFAULT_SPEEDS, MAX_HALF_SIZE, Number, Param, Scenario, make_layout, speed_range
-from .walls import SPACING, WALL_THICKNESS, block, block_depth, box
+from .base import MAX_HALF_SIZE, Number, Param, make_layout
+from .walls import SPACING, WALL_THICKNESS, WalledScenario, block, block_depth, box, speed_param
 
 GOAL_DISTANCE = 2.0
 """How far beyond the exit the goals lie, m."""
@@ -19,7 +19,7 @@ def _max_agents(values) -> int:
     return k
 
 
-class Bottleneck(Scenario):
+class Bottleneck(WalledScenario):
     """A room ``room_length`` x ``room_width`` m (``x`` in ``[-room_length, 0]``) whose
     right side narrows over ``funnel_length`` m, between two slanted walls, to an exit
     ``exit_width`` m wide at ``x = funnel_length``; every walker starts in the room (in rows
@@ -39,15 +39,8 @@ class Bottleneck(Scenario):
         "funnel_length": Param(2.0, "length of the narrowing part, m", Number(0.5, 20.0, "m")),
         "n_agents": Param(16, "number of walkers (at most as many as fill the room less 1.5 m)",
                           Number(1, _max_agents, integer=True)),
-        "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range()),
+        "speed_range": speed_param(),
     }
-
-    def n_agents(self) -> int:
-        return int(self.values["n_agents"])
-
-    def has_obstacles(self) -> bool:
-        return True
 
     def layout(self, rng):
         v = self.values

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import DEFAULT_SPEEDS, MAX_HALF_SIZE, Number, Param, Scenario, make_layout, speed_range
-from .walls import WALL_THICKNESS, block, block_depth, box, split
+from .base import MAX_HALF_SIZE, Number, Param, make_layout
+from .walls import WALL_THICKNESS, WalledScenario, block, block_depth, box, speed_param, split
 
 END_GAP = 0.5
 """Distance from a corridor end to the first row of starts (and to the goals beyond), m."""
@@ -20,7 +20,7 @@ def _max_agents(values) -> int:
     return 2 * k
 
 
-class Corridor(Scenario):
+class Corridor(WalledScenario):
     """Two groups walk towards each other through a corridor along x.
 
     The corridor is ``length`` m long and ``width`` m wide between its walls (boxes
@@ -38,15 +38,8 @@ class Corridor(Scenario):
         "n_agents": Param(12, "number of walkers, both flows together (at most as many as "
                           "fill a third of the corridor each)",
                           Number(2, _max_agents, integer=True)),
-        "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range()),
+        "speed_range": speed_param(),
     }
-
-    def n_agents(self) -> int:
-        return int(self.values["n_agents"])
-
-    def has_obstacles(self) -> bool:
-        return True
 
     def layout(self, rng):
         v = self.values

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import DEFAULT_SPEEDS, MAX_HALF_SIZE, Number, Param, Scenario, make_layout, speed_range
-from .walls import WALL_THICKNESS, block, block_depth, box, split
+from .base import MAX_HALF_SIZE, Number, Param, make_layout
+from .walls import WALL_THICKNESS, WalledScenario, block, block_depth, box, speed_param, split
 
 ROOM_WIDTH = 8.0
 """Least width of the world along the wall (y), m."""
@@ -24,7 +24,7 @@ def _max_agents(values) -> int:
     return 2 * k
 
 
-class Doorway(Scenario):
+class Doorway(WalledScenario):
     """A wall along ``x = 0`` (0.2 m thick) with a door ``door_width`` m wide centred on
     ``y = 0``; half the walkers (the first one more when ``n_agents`` is odd) start on the left
     and walk to the right, the others the other way, all through the door.
@@ -43,15 +43,8 @@ class Doorway(Scenario):
                           Number(1.5, 50.0, "m")),
         "n_agents": Param(10, "number of walkers, both sides together",
                           Number(2, _max_agents, integer=True)),
-        "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range()),
+        "speed_range": speed_param(),
     }
-
-    def n_agents(self) -> int:
-        return int(self.values["n_agents"])
-
-    def has_obstacles(self) -> bool:
-        return True
 
     def layout(self, rng):
         v = self.values

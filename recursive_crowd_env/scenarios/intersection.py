@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import DEFAULT_SPEEDS, MAX_HALF_SIZE, Number, Param, Scenario, make_layout, speed_range
-from .walls import WALL_THICKNESS, block, block_depth, box, split
+from .base import MAX_HALF_SIZE, Number, Param, make_layout
+from .walls import WALL_THICKNESS, WalledScenario, block, block_depth, box, speed_param, split
 
 END_GAP = 0.5
 """Distance from an arm's end to its first row of starts (and to the goals), m."""
@@ -20,7 +20,7 @@ def _max_agents(values) -> int:
     return 4 * k
 
 
-class Intersection(Scenario):
+class Intersection(WalledScenario):
     """Two corridors ``width`` m wide, one along x and one along y, crossing at the origin;
     each of the four arms reaches ``arm_length`` m from the centre and is open at its end.
 
@@ -38,15 +38,8 @@ class Intersection(Scenario):
                             Number(lambda v: float(v["width"]) / 2 + 2.0, 100.0, "m")),
         "n_agents": Param(12, "number of walkers, all four flows together",
                           Number(4, _max_agents, integer=True)),
-        "speed_range": Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s",
-                             speed_range()),
+        "speed_range": speed_param(),
     }
-
-    def n_agents(self) -> int:
-        return int(self.values["n_agents"])
-
-    def has_obstacles(self) -> bool:
-        return True
 
     def layout(self, rng):
         v = self.values

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..constants import WALKER_RADIUS
+from .base import DEFAULT_SPEEDS, Param, Scenario, speed_range
 
 WALL_THICKNESS = 0.2
 """Thickness of the scenarios' walls, m."""
@@ -20,6 +21,21 @@ SIDE_CLEARANCE = WALKER_RADIUS + 0.15
 
 JITTER = 0.05
 """Largest random shift of a start in each axis, m (kept small, so no two discs touch)."""
+
+
+class WalledScenario(Scenario):
+    """A scenario with walls and a ``n_agents`` parameter: what the four walled scenarios share."""
+
+    def n_agents(self) -> int:
+        return int(self.values["n_agents"])
+
+    def has_obstacles(self) -> bool:
+        return True
+
+
+def speed_param() -> Param:
+    """The ``speed_range`` parameter of the walled scenarios."""
+    return Param(DEFAULT_SPEEDS, "each walker's speed is drawn from it, m/s", speed_range())
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
