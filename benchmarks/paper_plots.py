@@ -128,12 +128,7 @@ def estimate_timeline_png(ep: dict[str, Any], path: Path, roles: dict[str, str],
         ax.set_ylim(-0.5, 3.5)
     axes[0, 0].legend(loc="upper left", fontsize=8)
     axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(title, fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title, 8)
 
 
 def sequence_share_png(panels: dict[str, list[tuple[str, dict[str, Any]]]], path: Path,
@@ -164,7 +159,14 @@ def sequence_share_png(panels: dict[str, list[tuple[str, dict[str, Any]]]], path
         ax.set_title(heading, fontsize=9)
     axes[0, 0].set_ylabel("share of episodes")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(title, fontsize=9)
+    return _save(fig, path, title, 9)
+
+
+def _save(fig, path: Path, title: str, fontsize: int) -> Path:
+    """Title, lay out, write and close ``fig``; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title, fontsize=fontsize)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
