@@ -15,9 +15,9 @@ another. With ``attention="all"`` a reference walker at level k:
    walking straight at the goal, slowing down, stopping and detours to either side
    (:data:`FIXED_RESPONSES`);
 4. chooses by one cost over every neighbour's predicted path: clearance to each neighbour is a
-   hard constraint wherever some candidate meets it (else the candidate that keeps farthest
-   away), then the recognition rank, the progress towards the goal and keeping the side of a
-   response under way.
+   hard constraint wherever some candidate meets it (else the candidate whose first contact
+   comes latest), then the recognition rank, the progress towards the goal and keeping the
+   side of a response under way.
 
 With one partner the candidates are the single-target ones plus the three fixed responses,
 so the paper's scenes are kept; :class:`policies.recursive.RecursiveLevelPolicy` holds the
@@ -216,6 +216,7 @@ class CrowdPlanner:
         paths = {n: p for n, p in straight.items() if n != me}
         for partner in predicted:
             paths[partner.name] = partner.path
+        waiting = np.array([o[3] in ("slow", "stop") for o in options])
         if paths:
             others = np.stack(list(paths.values()))
             n = min(own.shape[1], others.shape[1])
@@ -224,7 +225,6 @@ class CrowdPlanner:
             dist = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2).min(axis=1)
             # Slowing and stopping are judged past the horizon as well (someone who keeps
             # coming meets a walker who stopped after it), the rest over the horizon.
-            waiting = np.array([o[3] in ("slow", "stop") for o in options])
             gaps = np.where(waiting, dist.min(axis=-1), dist[:, :n].min(axis=-1))
         else:
             gaps = np.full(len(options), np.inf)
@@ -240,14 +240,32 @@ class CrowdPlanner:
         if not allow_waiting:
             cost = np.where(waiting, np.inf, cost)
         # The cheapest candidate clear of everyone if some is, else the cheapest out of
-        # contact, else the one that keeps farthest away.
+        # contact, else the one whose first contact comes latest.
         apart = clear if clear.any() else gaps >= COLLISION_DISTANCE
         apart &= np.isfinite(cost)
-        k = int(np.argmin(np.where(apart, cost, np.inf))) if apart.any() else int(np.argmax(gaps))
+        if apart.any() or not paths:
+            k = int(np.argmin(np.where(apart, cost, np.inf)))
+        else:
+            k = latest_contact(dist, n, waiting, gaps, allowed=np.isfinite(cost))
         m, plan, plan_side, source, _ = options[k]
         return CrowdChoice(plan=np.asarray(plan), side=int(plan_side), primitive=m,
                            source=source, partners=predicted, min_gap=float(gaps[k]),
                            clear=bool(clear[k]), n_candidates=len(options))
+
+
+def latest_contact(dist: np.ndarray, horizon: int, waiting: np.ndarray, gaps: np.ndarray,
+                   allowed: np.ndarray) -> int:
+    """Index of the candidate whose predicted first contact comes latest, ties to the larger
+    of ``gaps``; ``dist`` (C, F): each candidate's distance to its nearest neighbour per frame,
+    judged past ``horizon`` only for the ``waiting`` candidates, as their gaps are.
+
+    Re-deciding every period, a walker that cannot avoid contact gains most from the
+    response that leaves it the most time: the farthest-apart one often meets someone sooner.
+    """
+    contact = dist < COLLISION_DISTANCE
+    contact[~waiting, horizon:] = False
+    first = np.where(contact.any(axis=1), contact.argmax(axis=1), contact.shape[1])
+    return int(np.argmax(np.where(allowed, first + 1e-3 * gaps, -np.inf)))
 
 
 def extend(paths: np.ndarray, frames: int) -> np.ndarray:

@@ -6,7 +6,7 @@ import pytest
 import recursive_crowd_env
 from benchmarks.episode import compact_record
 from benchmarks.plots import trajectory_png
-from policies.partners import extend, fixed_plan, select_partners
+from policies.partners import extend, fixed_plan, latest_contact, select_partners
 from policies.prediction import integrate_plan, straight_line
 from policies.recursive import RecursiveLevelPolicy
 from policies.registry import make_policy, parse_spec
@@ -51,6 +51,23 @@ def _episode(scenario, spec, seed, **kwargs):
     entries = parse_spec(spec, len(env.possible_agents))
     policies = {a: make_policy(e) for a, e in zip(env.possible_agents, entries, strict=True)}
     return run_episode(env, policies, seed=seed)
+
+
+def test_with_no_candidate_out_of_contact_the_latest_first_contact_is_chosen():
+    # Candidate 0 keeps farther apart overall but touches at frame 2; candidate 1 comes
+    # closer, later; candidate 2 touches latest but is not allowed (a wait past patience).
+    dist = np.full((3, 10), 0.8)
+    dist[0, 2], dist[1, 7:], dist[2, 9] = 0.45, 0.3, 0.4
+    gaps = dist.min(axis=1)
+    waiting = np.array([False, False, True])
+    allowed = np.array([True, True, False])
+    assert latest_contact(dist, 10, waiting, gaps, allowed) == 1
+    assert latest_contact(dist, 10, waiting, gaps, np.ones(3, bool)) == 2
+    # Past the horizon only waiting candidates are judged: candidate 1's contact at frame 7
+    # is beyond a horizon of 5, so it has none.
+    assert latest_contact(dist, 5, waiting, gaps, allowed) == 1
+    dist[1, 3] = 0.45
+    assert latest_contact(dist, 5, waiting, gaps, allowed) == 1  # frame 3 after frame 2
 
 
 def test_all_attention_keeps_the_paper_head_on_yield():
