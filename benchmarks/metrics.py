@@ -116,7 +116,14 @@ def episode_metrics(record, collision_distance: float = 0.5,
     # An episode stopped by the runner's max_steps is as much a time limit as env truncation;
     # one stopped by an exception is not.
     time_limited = record.error is None and (bool(record.truncated) or bool(active[-1].any()))
-    still_walking = active[-1] if time_limited else np.zeros(n, dtype=bool)
+    if not time_limited:
+        still_walking = np.zeros(n, dtype=bool)
+    elif record.truncated and len(active) >= 2:
+        # Truncation removes every walker, so the last row has none active: the walkers
+        # the limit stopped are those active before the last step that had not arrived.
+        still_walking = active[-2] & ~reached
+    else:
+        still_walking = active[-1]
 
     out: dict[str, Any] = {
         "collision": 1.0 if record.collisions else 0.0,

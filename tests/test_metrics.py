@@ -115,6 +115,20 @@ def test_step_limit_counts_as_timeout_but_an_error_does_not():
     assert m["timeout"] == 0.0 and m["error"] == 1.0 and m["success"] == 0.5
 
 
+def test_walkers_the_environment_truncates_count_as_timed_out():
+    # The environment removes every walker when it truncates, so the record's last row has
+    # none active; the walkers still on their way are what the metric must count.
+    import recursive_crowd_env
+    from policies.registry import make_policy
+    from policies.rollout import run_episode
+
+    env = recursive_crowd_env.parallel_env(scenario="head_on", max_cycles=50)
+    record = run_episode(env, {a: make_policy("straight") for a in env.possible_agents}, seed=0)
+    assert record.truncated and not record.active[-1].any()
+    m = episode_metrics(record)
+    assert m["timeout"] == 1.0 and m["success"] == 0.0
+
+
 def test_detour_path_length_ratio():
     # Out and back over (2, 1.5): four legs of 1.25 m = 5 m for a 4 m straight line.
     a = [(0, 0), (1, 0.75), (2, 1.5), (3, 0.75), (4, 0)]
