@@ -93,7 +93,7 @@ def test_records_without_obstacles_keep_their_keys_and_with_them_round_trip():
 
 
 def test_a_policy_trained_with_the_range_scan_loads_and_acts_on_the_scan(tmp_path):
-    from benchmarks.train.common import export_npz
+    from benchmarks.train.export import export_npz
     from policies.learned import load_learned_policy
 
     k, rays = 1, 8

@@ -17,7 +17,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 ss = pytest.importorskip("supersuit")
 
-from benchmarks.train import common  # noqa: E402
+from benchmarks.train import common, export  # noqa: E402
 from policies.learned import load_learned_policy  # noqa: E402
 from policies.registry import make_policy  # noqa: E402
 from policies.rollout import run_episode  # noqa: E402
@@ -103,7 +103,7 @@ def test_sb3_export_gives_the_torch_policy_actions(tmp_path):
     venv.obs_rms.update(rng.normal(2.0, 3.0, size=(500, 33)))  # non-trivial normalisation
     with torch.no_grad():  # non-zero, asymmetric output biases so clipping is exercised
         model.policy.action_net.bias.copy_(torch.tensor([0.3, -0.5, 2.0]))
-    path = common.export_sb3(model, venv, tmp_path / "p.npz", n_neighbours=1, action_repeat=1,
+    path = export.export_sb3(model, venv, tmp_path / "p.npz", n_neighbours=1, action_repeat=1,
                              training={})
     policy = load_learned_policy(path)
     obs = rng.normal(2.0, 4.0, size=(256, 33)).astype(np.float32)

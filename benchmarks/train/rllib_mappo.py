@@ -25,7 +25,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import common
+from . import common, export
 
 SMOKE_TIMESTEPS = 200
 ENV_NAME = "recursive_crowd_parallel"
@@ -130,9 +130,9 @@ def export_rllib(module, path: Path, *, n_neighbours: int, action_repeat: int,
                  training: dict) -> Path:
     """RLlib's default ``normalize_actions=True`` maps the module's [-1, 1] output to the
     action box (clipping first), which is what the ``.npz`` records."""
-    weights, biases, activation = common.rllib_actor(module)
+    weights, biases, activation = export.rllib_actor(module)
     out = weights[-1].shape[0]
-    return common.export_npz(path, weights, biases, activation, n_neighbours=n_neighbours,
+    return export.export_npz(path, weights, biases, activation, n_neighbours=n_neighbours,
                              action_repeat=action_repeat, network_low=[-1.0] * out,
                              network_high=[1.0] * out, training=training)
 
