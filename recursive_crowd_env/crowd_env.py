@@ -150,6 +150,7 @@ class CrowdParallelEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._physics = CrowdPhysics()
         self._physics.pair_radius = self._pair_radius()
+        self._physics.obstacle_reach = self.sensing_radius
         self._np_random = np.random.default_rng()
         self._np_random_seed = None
         self._renderer = None

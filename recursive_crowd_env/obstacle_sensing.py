@@ -45,12 +45,12 @@ def add_obstacle_infos(infos: dict, agents: list[str], physics, sensing_radius: 
     ph = physics
     obstacles = ph.obstacles
     live = ph.live
-    geometry = obstacles.last  # measured by this step's contact update
-    if geometry is None or geometry[0].shape[0] != live.size:
-        geometry = obstacles.geometry(ph.positions[live])
-    sensed, edges, bounds = obstacles.sensed(geometry, sensing_radius)
+    proximity = obstacles.last  # measured by this step's contact update
+    if proximity is None or proximity.n != live.size or proximity.reach < sensing_radius:
+        proximity = obstacles.proximity(ph.positions[live], sensing_radius)
+    sensed, edges, bounds = obstacles.sensed(proximity, sensing_radius)
     began = {walker for walker, _ in ph.new_obstacle_contacts}
-    touching = obstacles.contacts.any(axis=1).tolist()
+    touching = {walker for walker, _ in obstacles.contacts}
     counts = contacts.tolist()
     bounds = bounds.tolist()
     for row, (agent, k) in enumerate(zip(agents, live.tolist(), strict=True)):
@@ -60,4 +60,4 @@ def add_obstacle_infos(infos: dict, agents: list[str], physics, sensing_radius: 
         info["obstacle_edges"] = edges[a:b]
         info["obstacle_contact"] = k in began
         info["obstacle_contacts"] = counts[k]
-        info["touching_obstacle"] = touching[k]
+        info["touching_obstacle"] = k in touching

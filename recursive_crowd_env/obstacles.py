@@ -4,12 +4,16 @@ An obstacle is a list of vertices in metres: two vertices make a wall segment of
 :data:`SEGMENT_THICKNESS`, three or more a convex polygon (any winding; it is stored
 counter-clockwise). The physics adds them to its pymunk space as static shapes; this module
 also measures the walkers against them (contacts, nearest points) with numpy, so that no
-per-walker pymunk query is needed for what every step reports.
+per-walker pymunk query is needed for what every step reports. A step measures each walker
+against the edges of the obstacles whose bounding circle, grown by the reach it needs, holds
+the walker (:meth:`ObstacleMap.proximity`), and against no other: an edge farther away can
+neither touch the walker nor be sensed by it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import pymunk
@@ -36,6 +40,34 @@ MAX_VERTICES = 64
 
 MAX_OBSTACLES = 256
 """Most obstacles one world may hold."""
+
+_CULL_MARGIN = 1e-6
+"""Slack (m) of the bounding-circle test, so that rounding never culls an edge the exact
+distance would keep."""
+
+
+class Proximity(NamedTuple):
+    """What :meth:`ObstacleMap.proximity` measured: the obstacles near each point and, for each
+    such pair, every edge of the obstacle (rows padded to the most edges an obstacle has by
+    repeating its first edge, see ``ObstacleMap.padded``), pairs in ``(point, obstacle)`` order.
+    """
+
+    n: int
+    """Points measured."""
+    reach: float
+    """m: every edge nearer than this to a point is among the pairs."""
+    pair_row: np.ndarray
+    """(P,) the point of each pair."""
+    pair_obstacle: np.ndarray
+    """(P,) the obstacle of each pair."""
+    edge: np.ndarray
+    """(P, V) the edges of the pair's obstacle."""
+    t: np.ndarray
+    """(P, V) as :meth:`ObstacleMap.geometry` gives it for the point and the edge."""
+    gap: np.ndarray
+    """(P, V) likewise."""
+    side: np.ndarray
+    """(P, V) likewise."""
 
 
 def polygon_problem(vertices, half_size: float | None = None) -> str | None:
@@ -88,6 +120,9 @@ class ObstacleMap:
             polygon (a wall segment has two edges, one each way), m.
         owner: (E,) index of the polygon each edge belongs to.
         inflation: (E,) half thickness of each edge, m (0 for polygons).
+        padded: (K, V) the edges of each obstacle, V the most edges an obstacle has, a row
+            padded by repeating the obstacle's first edge.
+        contacts: the ``(walker, obstacle)`` contacts that have begun and not yet ended.
     """
 
     def __init__(self, polygons: Sequence = ()):
@@ -103,6 +138,7 @@ class ObstacleMap:
         self.owner = np.array(owner, dtype=np.intp)
         self.inflation = np.array(inflation, dtype=float)
         self._convex = np.array([len(p) >= 3 for p in self.polygons], dtype=bool)
+        self._convex_list = self._convex.tolist()
         # Each polygon's edges are contiguous: reduceat over these starts folds them.
         self._first = np.array([0, *np.cumsum([len(p) for p in self.polygons])[:-1]],
                                dtype=np.intp) if self.polygons else np.zeros(0, np.intp)
@@ -113,8 +149,34 @@ class ObstacleMap:
         self._vector_conj = np.conj(self._vector_c)
         self._inv_length_sq = 1.0 / np.maximum(
             np.einsum("ij,ij->i", self._vector, self._vector), 1e-12)
-        self.contacts = np.zeros((0, len(self.polygons)), dtype=bool)
-        self.last = None
+        self._pad_tables()
+        self.contacts: set[tuple[int, int]] = set()
+        self.last: Proximity | None = None
+
+    def _pad_tables(self) -> None:
+        """Per obstacle, its edges and their constants as rows of the same length, so that the
+        edges of the obstacles near the walkers come out of one gather per constant."""
+        counts = np.array([len(p) for p in self.polygons], dtype=np.intp)
+        width = int(counts.max(initial=0))
+        slot = np.arange(width)
+        self._padded_real = slot < counts[:, None]
+        self.padded = self._first[:, None] + np.where(self._padded_real, slot, 0)
+        self._uniform = bool(self._padded_real.all())
+        self._start_p = self._start_c[self.padded]
+        self._vector_conj_p = self._vector_conj[self.padded]
+        self._vector_p = self._vector_c[self.padded]
+        self._inv_length_sq_p = self._inv_length_sq[self.padded]
+        self._inflation_p = self.inflation[self.padded] if self.inflation.any() else None
+        # Bounding circles: a point within ``reach`` of an edge's surface lies within
+        # ``reach + extent`` of the centre of its obstacle's box.
+        lo = np.array([p.min(axis=0) for p in self.polygons]).reshape(-1, 2)
+        hi = np.array([p.max(axis=0) for p in self.polygons]).reshape(-1, 2)
+        grow = np.where(counts == 2, SEGMENT_THICKNESS / 2, 0.0)
+        centre = (lo + hi) / 2
+        self._centre_c = centre[:, 0] + 1j * centre[:, 1]
+        self._extent = np.hypot(*((hi - lo) / 2 + grow[:, None]).T).reshape(-1) + _CULL_MARGIN
+        self._bound: tuple[float, np.ndarray] | None = None
+        self._rows = np.arange(1)
 
     def __len__(self) -> int:
         return len(self.polygons)
@@ -170,21 +232,49 @@ class ObstacleMap:
         side = self.geometry(points)[2]
         return np.logical_and.reduceat(side > 0.0, self._first, axis=1) & self._convex
 
-    def sensed(self, geometry: tuple, radius: float):
-        """Per point of a :meth:`geometry`, the edges within ``radius`` (m) that face it,
-        nearest first: ``(points (M, 2), edges (M, 4, 2), bounds (N + 1,))``, the nearest
-        point of each edge's centre line and the edge (as in :attr:`edges`), the rows of point
-        ``i`` being ``bounds[i]:bounds[i + 1]``."""
-        t, gap, side = geometry
+    def proximity(self, points: np.ndarray, reach: float) -> Proximity:
+        """Measure ``points`` (N, 2) against every edge of the obstacles whose bounding circle,
+        grown by ``reach`` (m), holds them: the same ``(t, gap, side)`` as :meth:`geometry`, for
+        those pairs alone (and so every pair of a point and an edge nearer than ``reach``)."""
+        if self._bound is None or self._bound[0] != reach:
+            self._bound = (reach, self._extent + reach)
+        z = points[:, 0] + 1j * points[:, 1]  # as :meth:`geometry` has it, for the same floats
+        row, k = np.nonzero(np.abs(z[:, None] - self._centre_c) <= self._bound[1])
+        edge = self.padded.take(k, axis=0)
+        # The arithmetic of :meth:`geometry`, on the pairs' own rows of the edge constants.
+        rel = z.take(row)[:, None] - self._start_p.take(k, axis=0)
+        along = rel * self._vector_conj_p.take(k, axis=0)
+        t = np.minimum(np.maximum(along.real * self._inv_length_sq_p.take(k, axis=0), 0.0), 1.0)
+        gap = np.abs(rel - t * self._vector_p.take(k, axis=0))
+        if self._inflation_p is not None:
+            gap -= self._inflation_p.take(k, axis=0)
+        return Proximity(points.shape[0], reach, row, k, edge, t, gap, along.imag)
+
+    def sensed(self, proximity: Proximity, radius: float):
+        """Per point of a :meth:`proximity` (of a reach of at least ``radius``), the edges within
+        ``radius`` (m) that face it, nearest first: ``(points (M, 2), edges (M, 4, 2), bounds
+        (N + 1,))``, the nearest point of each edge's centre line and the edge (as in
+        :attr:`edges`), the rows of point ``i`` being ``bounds[i]:bounds[i + 1]``."""
+        p = proximity
+        if radius > p.reach:
+            raise ValueError(f"radius {radius} m is beyond the reach {p.reach} m measured")
         # An edge faces the walker when it stands on its outer (right) side: of a wall
         # segment's two edges, one each way, the one on the walker's side.
-        row, col = np.nonzero((side <= 0.0) & (gap < radius))
-        if row.size > 1:
-            order = np.lexsort((gap[row, col], row))
-            row, col = row[order], col[order]
-        bounds = np.searchsorted(row, np.arange(t.shape[0] + 1))
-        nearest = self._start[col] + t[row, col][:, None] * self._vector[col]
-        return nearest, self.edges[col], bounds
+        facing = (p.side <= 0.0) & (p.gap < radius)
+        if not self._uniform:
+            facing &= self._padded_real.take(p.pair_obstacle, axis=0)
+        at = np.flatnonzero(facing)
+        row = p.pair_row.take(at // max(p.edge.shape[1], 1))
+        if at.size > 1:  # nearest first, ties in edge order as the pairs come
+            order = np.lexsort((p.gap.take(at), row))
+            at, row = at.take(order), row.take(order)
+        col = p.edge.take(at)
+        if self._rows.size != p.n + 1:
+            self._rows = np.arange(p.n + 1)
+        bounds = row.searchsorted(self._rows)
+        nearest = self._start.take(col, axis=0) + p.t.take(at)[:, None] * \
+            self._vector.take(col, axis=0)
+        return nearest, self.edges.take(col, axis=0), bounds
 
     def nearest_points(self, position: np.ndarray, radius: float
                        ) -> tuple[np.ndarray, np.ndarray]:
@@ -193,40 +283,56 @@ class ObstacleMap:
         if not self.edges.size:
             return np.zeros((0, 2)), np.zeros((0, 4, 2))
         point = np.asarray(position, dtype=float).reshape(1, 2)
-        points, edges, _ = self.sensed(self.geometry(point), radius)
+        points, edges, _ = self.sensed(self.proximity(point, radius), radius)
         return points, edges
 
     # -- contacts ----------------------------------------------------------------------------
     def reset_contacts(self, n: int) -> None:
-        self.contacts = np.zeros((n, len(self.polygons)), dtype=bool)
+        """Forget every contact and measurement, for a new episode of ``n`` walkers."""
+        self.contacts = set()
         self.last = None
 
     def update_contacts(self, positions: np.ndarray, live: np.ndarray,
-                        radius: float = WALKER_RADIUS) -> list[tuple[int, int]]:
+                        radius: float = WALKER_RADIUS, reach: float = 0.0
+                        ) -> list[tuple[int, int]]:
         """Track the walkers ``live`` (centres ``positions[live]``) against every obstacle and
-        return the ``(walker, obstacle)`` contacts that began: a contact begins when a disc of
-        ``radius`` touches an obstacle and ends once it is
-        :data:`CONTACT_RELEASE_MARGIN` clear. :attr:`last` keeps the :meth:`geometry` of the
-        live walkers for the infos of the step."""
+        return the ``(walker, obstacle)`` contacts that began, in that order: a contact begins
+        when a disc of ``radius`` touches an obstacle and ends once it is
+        :data:`CONTACT_RELEASE_MARGIN` clear. :attr:`last` keeps the :meth:`proximity` of the
+        live walkers, of a reach of at least ``reach`` (m), for the infos of the step."""
         if not len(self.polygons) or not live.size:
             self.last = None
             return []
-        every = live.size == self.contacts.shape[0]
-        self.last, gap = self.measure(positions if every else positions[live])
-        was = self.contacts if every else self.contacts[live]
-        touching = gap < radius
-        began = touching & ~was
-        now = (was | touching) & (gap <= radius + CONTACT_RELEASE_MARGIN)
-        if every:
-            self.contacts = now
-        else:
-            self.contacts[live] = now
-        if not began.any():  # the usual step: no contact begins
+        every = live.size == len(positions)
+        release = radius + CONTACT_RELEASE_MARGIN
+        self.last = p = self.proximity(positions if every else positions[live],
+                                       max(reach, release))
+        # A walker outside every grown circle is beyond the release distance of every
+        # obstacle. Of the pairs measured, only those within it (or inside a polygon: every
+        # side > 0) can be in contact after the step; there are few, so Python takes them.
+        gap = np.minimum.reduce(p.gap, axis=1)
+        side = np.minimum.reduce(p.side, axis=1)
+        close = np.flatnonzero((gap <= release) | (side > 0.0)).tolist()
+        if not close and not self.contacts:  # the usual step: no contact, none begins
             return []
-        walker, obstacle = np.nonzero(began)
-        return list(zip(live[walker].tolist(), obstacle.tolist(), strict=True))
+        rows, obstacles = p.pair_row.tolist(), p.pair_obstacle.tolist()
+        walkers = live.tolist()  # the walker of each row
+        convex = self._convex_list
+        was, now, began = self.contacts, set(), []
+        for i in close:
+            key = (walkers[rows[i]], obstacles[i])
+            # The clearance is 0 inside a polygon, else the least gap.
+            clear = 0.0 if side[i] > 0.0 and convex[key[1]] else max(float(gap[i]), 0.0)
+            touching = clear < radius
+            if key in was:
+                if clear <= release:
+                    now.add(key)
+            elif touching:
+                now.add(key)
+                began.append(key)
+        self.contacts = now
+        return began
 
     def release(self, index: int) -> None:
         """Forget the contacts of a walker that left the world."""
-        if self.contacts.size:
-            self.contacts[index] = False
+        self.contacts = {key for key in self.contacts if key[0] != index}

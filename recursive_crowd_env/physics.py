@@ -149,7 +149,10 @@ class CrowdPhysics:
     After every :meth:`reset` and :meth:`step`, :attr:`pairs` lists the live walkers closer than
     :attr:`pair_radius` (at least the contact release distance), which the environment raises to
     what it needs (its sensing radius), so that no caller has to look at all pairs again, and
-    :attr:`rotation` holds the cosines and sines of the headings.
+    :attr:`rotation` holds the cosines and sines of the headings. Likewise every step measures
+    the live walkers against the obstacles within :attr:`obstacle_reach` (m) of them, raised by
+    the environment to its sensing radius, for its contacts and its infos alike
+    (``obstacles.last``).
     """
 
     def __init__(self, dt: float = DT, radius: float = WALKER_RADIUS, mass: float = WALKER_MASS):
@@ -160,6 +163,7 @@ class CrowdPhysics:
         self.bodies: list[pymunk.Body] = []
         self.alive = np.zeros(0, dtype=bool)
         self.pair_radius = _MIN_PAIR_RADIUS
+        self.obstacle_reach = 0.0
         self.pair_method = "auto"
         self.use_batch = _batch is not None
         self._live = np.zeros(0, dtype=np.intp)
@@ -372,7 +376,8 @@ class CrowdPhysics:
         self._read(live)
         self._find_pairs()
         if len(self.obstacles):
-            self.new_obstacle_contacts = self.obstacles.update_contacts(self.positions, live)
+            self.new_obstacle_contacts = self.obstacles.update_contacts(
+                self.positions, live, reach=self.obstacle_reach)
         return self._update_contacts()
 
     def _update_contacts(self) -> list[tuple[int, int]]:
