@@ -53,8 +53,7 @@ def add_obstacle_infos(infos: dict, agents: list[str], physics, sensing_radius: 
     touching = {walker for walker, _ in obstacles.contacts}
     counts = contacts.tolist()
     bounds = bounds.tolist()
-    for row, (agent, k) in enumerate(zip(agents, live.tolist(), strict=True)):
-        a, b = bounds[row], bounds[row + 1]
+    for agent, k, a, b in zip(agents, live.tolist(), bounds[:-1], bounds[1:], strict=True):
         info = infos[agent]
         info["obstacle_points"] = sensed[a:b]
         info["obstacle_edges"] = edges[a:b]

@@ -45,6 +45,11 @@ _CULL_MARGIN = 1e-6
 """Slack (m) of the bounding-circle test, so that rounding never culls an edge the exact
 distance would keep."""
 
+CULL_SLACK = 0.2
+"""m: the step's measurement keeps the pairs of its bounding-circle test, grown by this much,
+until some walker has moved this far from where it stood at the test, so that most steps skip
+the test and the gathers of the edges' constants."""
+
 
 class Proximity(NamedTuple):
     """What :meth:`ObstacleMap.proximity` measured: the obstacles near each point and, for each
@@ -62,6 +67,8 @@ class Proximity(NamedTuple):
     """(P,) the obstacle of each pair."""
     edge: np.ndarray
     """(P, V) the edges of the pair's obstacle."""
+    edge_row: np.ndarray
+    """(P, V) the point of each of those edges."""
     t: np.ndarray
     """(P, V) as :meth:`ObstacleMap.geometry` gives it for the point and the edge."""
     gap: np.ndarray
@@ -109,6 +116,24 @@ def counter_clockwise(vertices) -> np.ndarray:
         if np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)) < 0:
             arr = arr[::-1].copy()
     return arr
+
+
+class _Pairs(NamedTuple):
+    """The pairs of a bounding-circle test and the edge constants of their obstacles."""
+
+    n: int
+    reach: float
+    slack: float
+    z: np.ndarray  # the points at the test
+    row: np.ndarray
+    obstacle: np.ndarray
+    edge: np.ndarray
+    edge_row: np.ndarray
+    start: np.ndarray
+    vector_conj: np.ndarray
+    inv_length_sq: np.ndarray
+    vector: np.ndarray
+    inflation: np.ndarray | None
 
 
 class ObstacleMap:
@@ -175,7 +200,7 @@ class ObstacleMap:
         centre = (lo + hi) / 2
         self._centre_c = centre[:, 0] + 1j * centre[:, 1]
         self._extent = np.hypot(*((hi - lo) / 2 + grow[:, None]).T).reshape(-1) + _CULL_MARGIN
-        self._bound: tuple[float, np.ndarray] | None = None
+        self._kept: _Pairs | None = None
         self._rows = np.arange(1)
 
     def __len__(self) -> int:
@@ -232,23 +257,40 @@ class ObstacleMap:
         side = self.geometry(points)[2]
         return np.logical_and.reduceat(side > 0.0, self._first, axis=1) & self._convex
 
-    def proximity(self, points: np.ndarray, reach: float) -> Proximity:
+    def proximity(self, points: np.ndarray, reach: float, keep: bool = False) -> Proximity:
         """Measure ``points`` (N, 2) against every edge of the obstacles whose bounding circle,
         grown by ``reach`` (m), holds them: the same ``(t, gap, side)`` as :meth:`geometry`, for
-        those pairs alone (and so every pair of a point and an edge nearer than ``reach``)."""
-        if self._bound is None or self._bound[0] != reach:
-            self._bound = (reach, self._extent + reach)
+        those pairs alone (and so every pair of a point and an edge nearer than ``reach``).
+
+        ``keep``: reuse the pairs of the last call with ``keep`` (of as many points and the
+        same reach) while no point has moved :data:`CULL_SLACK` from where it was then; the
+        pairs may then include more obstacles, never fewer."""
         z = points[:, 0] + 1j * points[:, 1]  # as :meth:`geometry` has it, for the same floats
-        row, k = np.nonzero(np.abs(z[:, None] - self._centre_c) <= self._bound[1])
-        edge = self.padded.take(k, axis=0)
+        pairs = self._kept if keep else None
+        if pairs is None or pairs.n != z.size or pairs.reach != reach or (
+                z.size and np.maximum.reduce(np.abs(z - pairs.z)) >= CULL_SLACK - _CULL_MARGIN):
+            pairs = self._pairs(z, reach, CULL_SLACK if keep else 0.0)
+            if keep:
+                self._kept = pairs
         # The arithmetic of :meth:`geometry`, on the pairs' own rows of the edge constants.
-        rel = z.take(row)[:, None] - self._start_p.take(k, axis=0)
-        along = rel * self._vector_conj_p.take(k, axis=0)
-        t = np.minimum(np.maximum(along.real * self._inv_length_sq_p.take(k, axis=0), 0.0), 1.0)
-        gap = np.abs(rel - t * self._vector_p.take(k, axis=0))
-        if self._inflation_p is not None:
-            gap -= self._inflation_p.take(k, axis=0)
-        return Proximity(points.shape[0], reach, row, k, edge, t, gap, along.imag)
+        rel = z.take(pairs.row)[:, None] - pairs.start
+        along = rel * pairs.vector_conj
+        t = np.minimum(np.maximum(along.real * pairs.inv_length_sq, 0.0), 1.0)
+        gap = np.abs(rel - t * pairs.vector)
+        if pairs.inflation is not None:
+            gap -= pairs.inflation
+        return Proximity(z.size, reach, pairs.row, pairs.obstacle, pairs.edge, pairs.edge_row,
+                         t, gap, along.imag)
+
+    def _pairs(self, z: np.ndarray, reach: float, slack: float) -> _Pairs:
+        """The bounding-circle test of the points ``z`` (complex, m) at ``reach + slack``."""
+        bound = self._extent + (reach + slack)
+        row, k = np.nonzero(np.abs(z[:, None] - self._centre_c) <= bound)
+        return _Pairs(z.size, reach, slack, z, row, k, self.padded.take(k, axis=0),
+                      np.repeat(row, self.padded.shape[1]).reshape(-1, self.padded.shape[1]),
+                      self._start_p.take(k, axis=0), self._vector_conj_p.take(k, axis=0),
+                      self._inv_length_sq_p.take(k, axis=0), self._vector_p.take(k, axis=0),
+                      None if self._inflation_p is None else self._inflation_p.take(k, axis=0))
 
     def sensed(self, proximity: Proximity, radius: float):
         """Per point of a :meth:`proximity` (of a reach of at least ``radius``), the edges within
@@ -264,7 +306,7 @@ class ObstacleMap:
         if not self._uniform:
             facing &= self._padded_real.take(p.pair_obstacle, axis=0)
         at = np.flatnonzero(facing)
-        row = p.pair_row.take(at // max(p.edge.shape[1], 1))
+        row = p.edge_row.take(at)
         if at.size > 1:  # nearest first, ties in edge order as the pairs come
             order = np.lexsort((p.gap.take(at), row))
             at, row = at.take(order), row.take(order)
@@ -291,6 +333,7 @@ class ObstacleMap:
         """Forget every contact and measurement, for a new episode of ``n`` walkers."""
         self.contacts = set()
         self.last = None
+        self._kept = None
 
     def update_contacts(self, positions: np.ndarray, live: np.ndarray,
                         radius: float = WALKER_RADIUS, reach: float = 0.0
@@ -306,7 +349,7 @@ class ObstacleMap:
         every = live.size == len(positions)
         release = radius + CONTACT_RELEASE_MARGIN
         self.last = p = self.proximity(positions if every else positions[live],
-                                       max(reach, release))
+                                       max(reach, release), keep=True)
         # A walker outside every grown circle is beyond the release distance of every
         # obstacle. Of the pairs measured, only those within it (or inside a polygon: every
         # side > 0) can be in contact after the step; there are few, so Python takes them.
