@@ -75,6 +75,9 @@ class Proximity(NamedTuple):
     """(P, V) likewise."""
     side: np.ndarray
     """(P, V) likewise."""
+    may_be_inside: bool
+    """Whether some point lies within the bounding circle of a polygon (else none is inside
+    one)."""
 
 
 def polygon_problem(vertices, half_size: float | None = None) -> str | None:
@@ -134,6 +137,7 @@ class _Pairs(NamedTuple):
     inv_length_sq: np.ndarray
     vector: np.ndarray
     inflation: np.ndarray | None
+    may_be_inside: bool
 
 
 class ObstacleMap:
@@ -200,6 +204,7 @@ class ObstacleMap:
         centre = (lo + hi) / 2
         self._centre_c = centre[:, 0] + 1j * centre[:, 1]
         self._extent = np.hypot(*((hi - lo) / 2 + grow[:, None]).T).reshape(-1) + _CULL_MARGIN
+        self._inner_extent = np.where(counts >= 3, self._extent, -np.inf)  # walls hold no point
         self._kept: _Pairs | None = None
         self._rows = np.arange(1)
 
@@ -280,17 +285,19 @@ class ObstacleMap:
         if pairs.inflation is not None:
             gap -= pairs.inflation
         return Proximity(z.size, reach, pairs.row, pairs.obstacle, pairs.edge, pairs.edge_row,
-                         t, gap, along.imag)
+                         t, gap, along.imag, pairs.may_be_inside)
 
     def _pairs(self, z: np.ndarray, reach: float, slack: float) -> _Pairs:
         """The bounding-circle test of the points ``z`` (complex, m) at ``reach + slack``."""
-        bound = self._extent + (reach + slack)
-        row, k = np.nonzero(np.abs(z[:, None] - self._centre_c) <= bound)
+        away = np.abs(z[:, None] - self._centre_c)
+        row, k = np.nonzero(away <= self._extent + (reach + slack))
+        inner = bool(np.count_nonzero(away <= self._inner_extent + slack))
         return _Pairs(z.size, reach, slack, z, row, k, self.padded.take(k, axis=0),
                       np.repeat(row, self.padded.shape[1]).reshape(-1, self.padded.shape[1]),
                       self._start_p.take(k, axis=0), self._vector_conj_p.take(k, axis=0),
                       self._inv_length_sq_p.take(k, axis=0), self._vector_p.take(k, axis=0),
-                      None if self._inflation_p is None else self._inflation_p.take(k, axis=0))
+                      None if self._inflation_p is None else self._inflation_p.take(k, axis=0),
+                      inner)
 
     def sensed(self, proximity: Proximity, radius: float):
         """Per point of a :meth:`proximity` (of a reach of at least ``radius``), the edges within
@@ -353,6 +360,9 @@ class ObstacleMap:
         # A walker outside every grown circle is beyond the release distance of every
         # obstacle. Of the pairs measured, only those within it (or inside a polygon: every
         # side > 0) can be in contact after the step; there are few, so Python takes them.
+        if not self.contacts and not p.may_be_inside and (  # the usual step: none near
+                not p.gap.size or np.minimum.reduce(p.gap, axis=None) > release):
+            return []
         gap = np.minimum.reduce(p.gap, axis=1)
         side = np.minimum.reduce(p.side, axis=1)
         close = np.flatnonzero((gap <= release) | (side > 0.0)).tolist()
