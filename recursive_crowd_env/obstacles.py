@@ -42,7 +42,7 @@ MAX_OBSTACLES = 256
 """Most obstacles one world may hold."""
 
 _CULL_MARGIN = 1e-6
-"""Slack (m) of the bounding-circle test, so that rounding never culls an edge the exact
+"""Margin (m) added to every bounding circle, so that rounding never culls an edge the exact
 distance would keep."""
 
 CULL_SLACK = 0.2
