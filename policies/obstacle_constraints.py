@@ -24,8 +24,9 @@ class ObstacleConstraint:
     """The obstacles a walker senses (``info["obstacle_edges"]``, rows ``[prev, start, end,
     next]``, m) as a bound on the gap of its plans.
 
-    ``margin`` (m) is added to the walker's distance from an obstacle's centre line before the
-    comparison (negative: a wall segment's half thickness taken off).
+    ``margin`` (m) is added to the walker's distance from a wall segment's centre line
+    (negative: its half thickness taken off); a polygon's edges are its surface. A wall
+    segment's edge is the one whose neighbours are its own two vertices.
     """
 
     def __init__(self, edges: np.ndarray, margin: float = -0.05):
@@ -33,14 +34,30 @@ class ObstacleConstraint:
         self.start = edges[:, 1]
         self.vector = edges[:, 2] - edges[:, 1]
         self.length_sq = np.maximum(np.einsum("ij,ij->i", self.vector, self.vector), 1e-12)
-        self.margin = float(margin)
+        segment = np.all(edges[:, 0] == edges[:, 2], axis=-1) & \
+            np.all(edges[:, 3] == edges[:, 1], axis=-1)
+        self.margin = np.where(segment, float(margin), 0.0)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) from each of ``points`` (..., 2) to the nearest sensed edge."""
         rel = points[..., None, :] - self.start
         t = np.clip(np.einsum("...ek,ek->...e", rel, self.vector) / self.length_sq, 0.0, 1.0)
         d = rel - t[..., None] * self.vector
-        return np.sqrt(np.einsum("...ek,...ek->...e", d, d)).min(axis=-1) + self.margin
+        return (np.sqrt(np.einsum("...ek,...ek->...e", d, d)) + self.margin).min(axis=-1)
+
+    def away(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per sensed edge, the unit vector (E, 2) from its nearest point to ``position`` (2,)
+        and the distance (E,) m, with the margin, as :meth:`distance` measures it."""
+        rel = position - self.start
+        t = np.clip(np.einsum("ek,ek->e", rel, self.vector) / self.length_sq, 0.0, 1.0)
+        d = rel - t[:, None] * self.vector
+        norm = np.sqrt(np.einsum("ek,ek->e", d, d))
+        return d / np.maximum(norm, 1e-12)[:, None], norm + self.margin
+
+    def bound_paths(self, paths: np.ndarray, gaps: np.ndarray) -> np.ndarray:
+        """``gaps`` (K,) of the predicted positions ``paths`` (K, H, 2) lowered to what the
+        obstacles leave, as :meth:`bound` does for plans."""
+        return np.minimum(gaps, self.distance(paths[..., ::10, :]).min(axis=-1) + WALKER_RADIUS)
 
     def bound(self, window, plans: np.ndarray, gaps):
         """``gaps`` (a float, or (K,) for a stack of plans (K, H, 3)) of the plans followed

@@ -228,6 +228,8 @@ class CrowdPlanner:
             gaps = np.where(waiting, dist.min(axis=-1), dist[:, :n].min(axis=-1))
         else:
             gaps = np.full(len(options), np.inf)
+        if self.reasoner.obstacles is not None:  # as hard a constraint as the neighbours
+            gaps = self.reasoner.obstacles.bound_paths(own, gaps)
         ideal = max(speed * horizon * DT, 1e-9)
         progress = (own[:, -1, :] - position) @ direction / ideal
         ranks = np.array([o[4] for o in options], float)

@@ -33,7 +33,8 @@ from .crossing_rules import CrossingRules
 from .history import SELF, WorldMemory
 from .levels import MAX_LEVEL
 from .obstacle_constraints import obstacle_constraint
-from .partners import CrowdPlanner, decide_all
+from .obstacle_steering import ObstacleSteering
+from .partners import CrowdPlanner, _path_summary, decide_all
 from .prediction import (
     ConstantVelocityPredictor,
     delayed_plan_clears,
@@ -42,22 +43,13 @@ from .prediction import (
     straight_line,
     straight_lines,
 )
-from .reasoner import (
-    RecursiveReasoner,
-    Response,
-    View,
-    _common_frames,  # noqa: F401  (imported from here by existing code)
-)
+from .reasoner import RecursiveReasoner, Response, View, _common_frames  # noqa: F401 (re-exported)
 from .scoring import RECOGNITION_DIMS, floor_variances, floored_library, scoring_floor
 
 __all__ = [
     "RECOGNITION_DIMS", "SELF", "RecursiveLevelPolicy", "RecursiveReasoner", "Response", "View",
     "first_collision_times", "floor_variances", "scoring_floor",
 ]
-
-
-def _path_summary(path, every=10):
-    return np.round(np.asarray(path)[every - 1::every], 3).tolist()
 
 
 class RecursiveLevelPolicy(CrossingRules, BasePolicy):
@@ -199,6 +191,7 @@ class RecursiveLevelPolicy(CrossingRules, BasePolicy):
                     self.planner = CrowdPlanner(self.reasoner, **self._planner_options)
             self.reasoner.rng = self.rng
         self.memory = WorldMemory(self.window)
+        self.obstacles, self.steering = None, ObstacleSteering()
         self.plan: np.ndarray | None = None
         self.plan_side = 0
         self.plan_step = 0
@@ -217,8 +210,9 @@ class RecursiveLevelPolicy(CrossingRules, BasePolicy):
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         self.memory.update(SELF, info)
         step = int(info["step"])
+        self.obstacles = obstacle_constraint(info)
         if self.reasoner is not None:
-            self.reasoner.obstacles = obstacle_constraint(info)
+            self.reasoner.obstacles = self.obstacles
         if self.explanation is None:
             self.explanation = {"level": self.acting_level, "target": None}
         if self.level > 0 and self.clock.decides(step):
@@ -226,12 +220,15 @@ class RecursiveLevelPolicy(CrossingRules, BasePolicy):
         return self.command(info, step)
 
     def command(self, info, step) -> np.ndarray:
-        if self.plan is not None:
-            k = step - self.plan_step
-            if 0 <= k < len(self.plan):
-                return self.plan[k].astype(np.float32)
+        """The plan's command at ``step`` (the goal-seeking one once it has ended), kept off
+        sensed obstacles (:class:`policies.obstacle_steering.ObstacleSteering`)."""
+        if self.plan is not None and not 0 <= step - self.plan_step < len(self.plan):
             self.plan = None
-        return goal_velocity(info)
+        command = None if self.plan is None else self.plan[step - self.plan_step].astype(
+            np.float32)
+        if self.obstacles is not None:
+            return self.steering.command(info, self.obstacles, command)
+        return goal_velocity(info) if command is None else command
 
     def level_for(self, target: str, info: dict) -> int:
         """The level to act at against ``target`` (fixed here; estimated by a subclass)."""
