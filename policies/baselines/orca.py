@@ -24,6 +24,7 @@ from recursive_crowd_env.infos import WalkerInfo
 from ..base import BasePolicy
 from ._command import neighbour_arrays, preferred_velocity, velocity_command
 from .halfplanes import EPSILON, Line, det
+from .orca_deadlock import DeadlockEscape
 from .orca_obstacles import obstacle_lines
 
 _det = det
@@ -284,6 +285,13 @@ class OrcaPolicy(BasePolicy):
     acceleration limits), ``time_step`` (s; the environment's dt); with obstacles,
     ``obstacle_margin`` (m, added to the radius against them; it covers a wall segment's half
     thickness) and ``time_horizon_obst`` (s).
+
+    ``deadlock_escape`` (default True) lets a stuck walker sidestep
+    (:class:`~.orca_deadlock.DeadlockEscape`): once it has been slower than ``stuck_speed``
+    (m/s) for ``stuck_time`` (s) away from its goal, its preferred velocity turns by
+    ``escape_angle`` (degrees) for ``escape_time`` (s), to ``escape_side``: ``"random"`` (a
+    side drawn from the policy's generator, seeded by ``reset``), ``"right"`` or ``"left"``. A
+    walker that is never stuck moves as with ``deadlock_escape=False``, plain ORCA.
     """
 
     name = "orca"
@@ -299,8 +307,21 @@ class OrcaPolicy(BasePolicy):
         time_step: float = 0.01,
         obstacle_margin: float = 0.1,
         time_horizon_obst: float = 2.0,
+        deadlock_escape: bool = True,
+        stuck_speed: float = 0.1,
+        stuck_time: float = 1.0,
+        escape_time: float = 1.0,
+        escape_angle: float = 90.0,
+        escape_side: str = "random",
     ) -> None:
         super().__init__()
+        if not isinstance(deadlock_escape, bool):
+            raise ValueError(f"deadlock_escape must be true or false, got {deadlock_escape!r}")
+        # Built (and its parameters checked) even when off, so a bad value fails either way.
+        escape = DeadlockEscape(stuck_speed=stuck_speed, stuck_time=stuck_time,
+                                escape_time=escape_time, escape_angle=escape_angle,
+                                escape_side=escape_side, time_step=time_step)
+        self.deadlock_escape = escape if deadlock_escape else None
         self.neighbor_dist = neighbor_dist
         self.max_neighbors = max_neighbors
         self.time_horizon = time_horizon
@@ -311,13 +332,23 @@ class OrcaPolicy(BasePolicy):
         self.obstacle_margin = obstacle_margin
         self.time_horizon_obst = time_horizon_obst
 
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        if self.deadlock_escape is not None:
+            self.deadlock_escape.reset()
+
     def act(self, observation: np.ndarray, info: WalkerInfo) -> np.ndarray:
         self.explanation = None
         speed = float(info["preferred_speed"])
         max_speed = speed if self.max_speed is None else float(self.max_speed)
+        preferred = preferred_velocity(info, speed)
+        if self.deadlock_escape is not None:
+            goal_offset = np.asarray(info["goal"], float) - np.asarray(info["position"], float)
+            preferred = self.deadlock_escape.preferred(
+                preferred, info["velocity"], float(np.hypot(*goal_offset)), self.rng)
         neighbours_pos, neighbours_vel = neighbour_arrays(info)
         velocity = orca_velocity(
-            info["position"], info["velocity"], preferred_velocity(info, speed),
+            info["position"], info["velocity"], preferred,
             neighbours_pos, neighbours_vel,
             radius=self.radius, safety_margin=self.safety_margin,
             neighbor_dist=self.neighbor_dist, max_neighbors=self.max_neighbors,
