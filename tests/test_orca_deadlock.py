@@ -45,12 +45,39 @@ def test_a_stuck_walker_sidesteps_for_escape_time_then_heads_for_its_goal():
     assert all(escape.preferred(preferred, stopped, 0.3, rng) is preferred for _ in range(20))
 
 
+def test_keeping_right_gives_way_to_a_drawn_side_when_it_brought_the_walker_no_nearer():
+    escape = DeadlockEscape(stuck_time=0.1, escape_time=0.1, escape_angle=90, time_step=0.1)
+    preferred, stopped = np.array([1.0, 0.0]), np.zeros(2)
+
+    def sidesteps(rng, distances):
+        answers = []
+        for distance in distances:
+            for _ in range(10):  # a 0.1 s sidestep after 0.1 s stopped
+                answer = escape.preferred(preferred, stopped, distance, rng)
+                if answer is not preferred:
+                    answers.append(float(answer[1]))
+                    break
+        return answers
+
+    class Counting:
+        draws = 0
+
+        def random(self):
+            self.draws += 1
+            return 0.1  # below one half: the left
+
+    rng = Counting()
+    # Stuck at 3 m: right. At 2 m, 1 m nearer: right again. At 1.8 m: drawn (left).
+    assert sidesteps(rng, [3.0, 2.0, 1.8]) == pytest.approx([-1.0, -1.0, 1.0])
+    assert rng.draws == 1
+
+
 def _door_world(door_width: float):
     """Two walkers head-on through a door in a wall along x = 0, the second 5 cm off axis."""
     t, half = 0.1, 4.0
     walls = [[[-t, door_width / 2], [t, door_width / 2], [t, half], [-t, half]],
              [[-t, -half], [t, -half], [t, -door_width / 2], [-t, -door_width / 2]]]
-    return parallel_env(scenario="custom", max_cycles=1500, scenario_kwargs={
+    return parallel_env(scenario="custom", max_cycles=2000, scenario_kwargs={
         "starts": [[-1.5, 0.0], [1.5, 0.05]], "goals": [[3.0, 0.0], [-3.0, 0.05]],
         "speeds": [1.0, 1.0], "obstacles": walls, "half_size": half + 0.5,
         "doors": [[[0.0, -door_width / 2], [0.0, door_width / 2]]]})
@@ -63,12 +90,12 @@ def _episode(door_width: float, spec: str, seed: int):
 
 def test_a_standoff_in_a_narrow_door_resolves_with_the_escape_and_not_without():
     held = _episode(1.0, "orca?deadlock_escape=false", 0)
-    assert all(step is None for step in held.goal_steps.values())  # 15 s in the door
-    for seed in (0, 4):
-        record = _episode(1.0, "orca", seed)
+    assert all(step is None for step in held.goal_steps.values())  # 20 s in the door
+    for seed, spec in ((0, "orca"), (1, "orca"), (0, "orca?escape_side=random")):
+        record = _episode(1.0, spec, seed)
         assert all(step is not None for step in record.goal_steps.values())
         assert not record.collisions and not record.obstacle_contacts
-        again = _episode(1.0, "orca", seed)
+        again = _episode(1.0, spec, seed)
         np.testing.assert_array_equal(again.positions, record.positions)
 
 

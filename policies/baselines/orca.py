@@ -289,9 +289,11 @@ class OrcaPolicy(BasePolicy):
     ``deadlock_escape`` (default True) lets a stuck walker sidestep
     (:class:`~.orca_deadlock.DeadlockEscape`): once it has been slower than ``stuck_speed``
     (m/s) for ``stuck_time`` (s) away from its goal, its preferred velocity turns by
-    ``escape_angle`` (degrees) for ``escape_time`` (s), to ``escape_side``: ``"random"`` (a
-    side drawn from the policy's generator, seeded by ``reset``), ``"right"`` or ``"left"``. A
-    walker that is never stuck moves as with ``deadlock_escape=False``, plain ORCA.
+    ``escape_angle`` (degrees) for ``escape_time`` (s), to ``escape_side``:
+    ``"right_then_random"`` (to its right, the keep-right rule, and to a side drawn from the
+    policy's generator, seeded by ``reset``, when a sidestep finds it stuck no nearer its goal),
+    ``"right"``, ``"left"`` or ``"random"``. A walker that is never stuck moves as with
+    ``deadlock_escape=False``, plain ORCA.
     """
 
     name = "orca"
@@ -311,8 +313,8 @@ class OrcaPolicy(BasePolicy):
         stuck_speed: float = 0.1,
         stuck_time: float = 1.0,
         escape_time: float = 1.0,
-        escape_angle: float = 90.0,
-        escape_side: str = "random",
+        escape_angle: float = 60.0,
+        escape_side: str = "right_then_random",
     ) -> None:
         super().__init__()
         if not isinstance(deadlock_escape, bool):

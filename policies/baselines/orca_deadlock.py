@@ -7,10 +7,14 @@ vector to every preferred velocity at every step ("Perturb a little to avoid dea
 perfect symmetry"); that breaks an exact symmetry, not a standoff held by neighbours and walls.
 Here the perturbation is large and rare: once a walker has been slower than ``stuck_speed`` for
 ``stuck_time`` s away from its goal, its preferred velocity turns by ``escape_angle`` for
-``escape_time`` s, to a side drawn from the policy's seeded generator (``escape_side="random"``)
-or always to the walker's right (``"right"``, the keep-right rule of pedestrian traffic; or
-``"left"``). A walker that is never stuck walks exactly as plain ORCA and draws nothing from the
-generator.
+``escape_time`` s. By default (``escape_side="right_then_random"``) the first turn is to the
+walker's right, the keep-right rule of pedestrian traffic: two walkers stuck face to face step
+apart, where sides drawn for each of them would send them into each other half the time. When a
+walker is stuck again no nearer its goal (by :data:`STUCK_GOAL_DISTANCE`) than at its previous
+sidestep, keeping right has not freed it (a door too narrow for two, where one of them has to
+give way) and the side is drawn from the policy's seeded generator. ``"right"``, ``"left"`` and
+``"random"`` always take that side or always draw it. A walker that is never stuck walks exactly
+as plain ORCA and draws nothing from the generator.
 """
 
 from __future__ import annotations
@@ -22,8 +26,8 @@ import numpy as np
 #: Within this distance of its goal (m) a slow walker is arriving, not stuck.
 STUCK_GOAL_DISTANCE = 0.5
 
-#: The sides a sidestep can take: drawn at random each time, or always the same.
-ESCAPE_SIDES = ("random", "right", "left")
+#: Where a sidestep turns (see :class:`DeadlockEscape`).
+ESCAPE_SIDES = ("right_then_random", "right", "left", "random")
 
 
 class DeadlockEscape:
@@ -41,16 +45,17 @@ class DeadlockEscape:
         clock restarts.
     escape_angle : float
         Angle (degrees, in (0, 180]) by which the preferred velocity turns.
-    escape_side : {"random", "right", "left"}
-        Where it turns: to the left or the right with equal probability, drawn at each
-        sidestep, or always to the walker's right, or its left.
+    escape_side : {"right_then_random", "right", "left", "random"}
+        Where it turns: to the walker's right, then to a side drawn with equal probability for
+        each further sidestep that finds it no nearer its goal; always to its right; always to
+        its left; always a drawn side.
     time_step : float
         Control period (s): the time that passes between two calls of :meth:`preferred`.
     """
 
     def __init__(self, stuck_speed: float = 0.1, stuck_time: float = 1.0,
-                 escape_time: float = 1.0, escape_angle: float = 90.0,
-                 escape_side: str = "random", time_step: float = 0.01) -> None:
+                 escape_time: float = 1.0, escape_angle: float = 60.0,
+                 escape_side: str = "right_then_random", time_step: float = 0.01) -> None:
         for name, value in (("stuck_speed", stuck_speed), ("stuck_time", stuck_time),
                             ("escape_time", escape_time), ("time_step", time_step)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -71,6 +76,7 @@ class DeadlockEscape:
         self._slow_steps = 0
         self._escape_left = 0
         self._rotation = (1.0, 0.0)  # cos, sin of the sidestep's turn
+        self._last_escape_distance = math.inf  # distance to the goal at the latest sidestep
 
     @property
     def escaping(self) -> bool:
@@ -82,9 +88,8 @@ class DeadlockEscape:
         """The preferred velocity (m/s, (2,)) to hand to ORCA on this step.
 
         ``preferred`` is the velocity straight at the goal (m/s), ``velocity`` the walker's
-        current one (m/s), ``distance_to_goal`` in m; ``rng`` draws the side of a new sidestep
-        when ``escape_side`` is ``"random"``.
-        Returns ``preferred`` itself unless a sidestep is under way.
+        current one (m/s), ``distance_to_goal`` in m; ``rng`` draws the side of a sidestep
+        whose side is drawn. Returns ``preferred`` itself unless a sidestep is under way.
         """
         if self._escape_left == 0:
             slow = (math.hypot(float(velocity[0]), float(velocity[1])) < self.stuck_speed
@@ -92,10 +97,14 @@ class DeadlockEscape:
             self._slow_steps = self._slow_steps + 1 if slow else 0
             if self._slow_steps <= self.stuck_steps:
                 return preferred
-            if self.escape_side == "random":
+            draw = self.escape_side == "random" or (
+                self.escape_side == "right_then_random"
+                and distance_to_goal > self._last_escape_distance - STUCK_GOAL_DISTANCE)
+            self._last_escape_distance = distance_to_goal
+            if draw:
                 side = 1.0 if rng.random() < 0.5 else -1.0
             else:
-                side = 1.0 if self.escape_side == "left" else -1.0  # left: counter-clockwise
+                side = 1.0 if self.escape_side == "left" else -1.0  # +1: counter-clockwise
             self._rotation = (math.cos(self.escape_angle), side * math.sin(self.escape_angle))
             self._escape_left = self.escape_steps
             self._slow_steps = 0
