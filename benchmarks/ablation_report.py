@@ -15,9 +15,10 @@ import numpy as np
 from policies.spec import split_entry
 
 from .ablation import ADDITIONS, reasons
-from .metrics import METRIC_DEFINITIONS, format_table
+from .metrics import METRIC_DEFINITIONS
 from .seed_blocks import block_of
 from .summary import interval_note
+from .tables import format_table
 
 GROUP_METRICS: tuple[str, ...] = ("collision", "success", "error", "level_estimation_accuracy")
 LATENCY = "decision_latency_ms"

@@ -20,11 +20,11 @@ from .metrics import (
     OBSTACLE_METRICS,
     SCALAR_METRICS,
     aggregate,
-    format_table,
     interval_kind,
 )
 from .runspec import RunSpec
 from .seed_blocks import block_of
+from .tables import format_table
 from .yielding import (
     SEQUENCE_DEFINITION,
     YIELD_DEFINITION,

@@ -15,9 +15,9 @@ from benchmarks.metrics import (
     SCALAR_METRICS,
     aggregate,
     episode_metrics,
-    format_table,
     interval_kind,
 )
+from benchmarks.tables import format_table
 from policies.rollout import EpisodeRecord
 
 
