@@ -12,8 +12,8 @@ another. With ``attention="all"`` a reference walker at level k:
    other neighbour by constant velocity;
 3. gathers candidate responses: for each partner, the primitives that best explain the
    encounter with it (the paper's eq. 2 sequence, one per partner, by Viterbi score), and
-   walking straight at the goal, slowing down, stopping and detours to either side
-   (:data:`FIXED_RESPONSES`);
+   walking straight at the goal, slowing down, stopping and detours to either side, up to
+   turning away (:data:`FIXED_RESPONSES`);
 4. chooses by one cost over every neighbour's predicted path: clearance to each neighbour is a
    hard constraint wherever some candidate meets it (else the candidate whose first contact
    comes latest), then the recognition rank, the progress towards the goal and keeping the
@@ -38,11 +38,14 @@ from .reasoner import RecursiveReasoner, View
 FIXED_RESPONSES = {"straight": (1.0, 0.0), "slow": (0.5, 0.0), "stop": (0.0, 0.0),
                    "detour_right_30": (1.0, -30.0), "detour_left_30": (1.0, 30.0),
                    "detour_right_60": (1.0, -60.0), "detour_left_60": (1.0, 60.0),
-                   "detour_right_90": (0.5, -90.0), "detour_left_90": (0.5, 90.0)}
+                   "detour_right_90": (0.5, -90.0), "detour_left_90": (0.5, 90.0),
+                   "detour_right_135": (0.5, -135.0), "detour_left_135": (0.5, 135.0)}
 """The responses every decision may take besides the recognised ones: (fraction of the
 preferred speed, direction from the goal's in degrees, counter-clockwise). The detours are
 what a walker among several others has that pairwise primitives do not give: a way around
-a group."""
+a group, and (at 135 degrees, turning away on the spot) a way out of a jam in which every
+move towards the goal meets someone; making the least progress, it is the dearest of the
+fixed responses."""
 
 
 @dataclass

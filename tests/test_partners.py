@@ -112,3 +112,32 @@ def test_episode_plot_draws_the_partners_of_the_decision_that_weighed_most(tmp_p
 def test_single_target_records_have_no_partner_view():
     record = _episode("head_on", "level:1,level:0", 0)
     assert compact_record(record)["partner_view"] is None
+
+
+def _ringed_walker(bearings_deg, allow_waiting=False, radius=0.9):
+    """A walker at the origin heading +x to a goal 5 m ahead, with neighbours standing
+    ``radius`` m from it at the given bearings; no partner, so only the fixed responses count."""
+    from types import SimpleNamespace
+
+    from policies.partners import CrowdPlanner
+    from policies.reasoner import View
+
+    planner = CrowdPlanner(SimpleNamespace(horizon=150, obstacles=None))
+    window = SimpleNamespace(positions=np.zeros((1, 2)), headings=np.zeros(1))
+    views = {"me": View(window, np.zeros(2), np.array([5.0, 0.0]), 1.0)}
+    straight = {"me": straight_line([0.0, 0.0], [0.0, 0.0], 150)}
+    for k, b in enumerate(np.deg2rad(bearings_deg)):
+        at = [radius * np.cos(b), radius * np.sin(b)]
+        straight[f"n{k}"] = straight_line(at, [0.0, 0.0], 150)
+    return planner.respond("me", {}, [], views, straight, np.array([5.0, 0.0]), 1.0,
+                           allow_waiting=allow_waiting)
+
+
+def test_a_walker_hemmed_in_ahead_steps_back_out_of_the_jam():
+    # Every way forward meets someone standing; once the walker has waited its patience,
+    # turning away (135 degrees from the goal's direction, at half speed) is the one move that
+    # keeps the clearance.
+    choice = _ringed_walker([0, 40, -40])
+    assert choice.clear and choice.source in ("detour_left_135", "detour_right_135")
+    # With a way ahead open, stepping back is never the cheapest clear move.
+    assert _ringed_walker([90, -90, 180]).source == "straight"
