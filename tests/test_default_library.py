@@ -39,6 +39,23 @@ def test_label_mix(library):
     assert pairs[("straight", "straight")] == 20                    # 10 % no-conflict recordings
 
 
+def _assert_same_up_to_last_bits(got, want, path="conditions"):
+    """Equal, floats to within a few ulps: the generator's small dot products go through BLAS,
+    whose kernels (FMA, vector width) differ in the last bit from one CPU to another."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and got.keys() == want.keys(), path
+        for key in want:
+            _assert_same_up_to_last_bits(got[key], want[key], f"{path}.{key}")
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), path
+        for k, (g, w) in enumerate(zip(got, want, strict=True)):
+            _assert_same_up_to_last_bits(g, w, f"{path}[{k}]")
+    elif isinstance(want, float):
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-15), path
+    else:
+        assert got == want, path
+
+
 def test_metadata_matches_the_generator(library):
     """The shipped library was built from what the generator makes today (else rebuild it)."""
     recordings = prim.generate_recordings(100, seed=0)
@@ -47,7 +64,7 @@ def test_metadata_matches_the_generator(library):
         i = k % 2
         assert lab == {"self": r.labels[i], "other": r.labels[1 - i]}
         expected = json.loads(json.dumps(dict(r.conditions[i], frame="reference")))
-        assert cond == expected
+        _assert_same_up_to_last_bits(cond, expected)
     # Spot-check the trained means against the demonstrations they were trained on.
     for k in (0, 101, 199):
         seq = recordings[k // 2].state_sequence(k % 2, "reference")
