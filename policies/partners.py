@@ -44,8 +44,8 @@ FIXED_RESPONSES = {"straight": (1.0, 0.0), "slow": (0.5, 0.0), "stop": (0.0, 0.0
 preferred speed, direction from the goal's in degrees, counter-clockwise). The detours are
 what a walker among several others has that pairwise primitives do not give: a way around
 a group, and (at 135 degrees, turning away on the spot) a way out of a jam in which every
-move towards the goal meets someone; making the least progress, it is the dearest of the
-fixed responses."""
+move towards the goal meets someone; making the least progress of the responses that move,
+it is the last of them the cost picks."""
 
 
 @dataclass
